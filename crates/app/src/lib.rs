@@ -1,0 +1,36 @@
+//! What every lhd-guard program shares, so each binary stays a thin wiring of a pure library to
+//! LCM, configuration and the command line:
+//!
+//! - [`config`]: TOML files under `config/`, `--set section.key=value` overrides, strict keys;
+//! - [`cli`]: the flags every program has (`--config`, `--set`, `--lcm-url`, `-v`);
+//! - [`shutdown`]: a flag raised by Ctrl-C / SIGTERM;
+//! - [`clock`]: microsecond wall-clock stamps as LCM messages carry them;
+//! - [`rate`]: a rate meter for loop and message rates.
+//!
+//! This crate is part of the binaries' edge: it reads files and the environment, and uses
+//! `anyhow` for context chains. Pure libraries never depend on it.
+#![warn(missing_docs)]
+
+pub mod cli;
+pub mod clock;
+pub mod config;
+pub mod rate;
+pub mod shutdown;
+
+/// Sets up `tracing` output on stderr. `verbose` raises the level (0: info, 1: debug, 2+: trace);
+/// `RUST_LOG` wins when set.
+pub fn init_tracing(verbose: u8) {
+    use tracing_subscriber::EnvFilter;
+    let level = match verbose {
+        0 => "info",
+        1 => "debug",
+        _ => "trace",
+    };
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(level));
+    // A second call (tests) is harmless.
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
+}
