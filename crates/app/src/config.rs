@@ -11,10 +11,10 @@ use std::path::{Path, PathBuf};
 /// and the `config/` folder of the source tree this crate was built in.
 pub fn search_dirs() -> Vec<PathBuf> {
     let mut dirs = Vec::new();
-    if let Ok(d) = std::env::var("LHD_CONFIG_DIR") {
-        if !d.is_empty() {
-            dirs.push(PathBuf::from(d));
-        }
+    if let Ok(d) = std::env::var("LHD_CONFIG_DIR")
+        && !d.is_empty()
+    {
+        dirs.push(PathBuf::from(d));
     }
     dirs.push(PathBuf::from("config"));
     dirs.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config"));
@@ -101,11 +101,11 @@ pub fn apply_override(table: &mut toml::Table, spec: &str) -> Result<()> {
             bail!("`{key}` is a table; set one of its keys instead");
         }
         // Keep floats floats: `--set x=1` on a float key means 1.0.
-        if old.is_float() {
-            if let toml::Value::Integer(i) = value {
-                cur.insert(last.to_string(), toml::Value::Float(i as f64));
-                return Ok(());
-            }
+        if old.is_float()
+            && let toml::Value::Integer(i) = value
+        {
+            cur.insert(last.to_string(), toml::Value::Float(i as f64));
+            return Ok(());
         }
     }
     cur.insert(last.to_string(), value);
