@@ -10,7 +10,9 @@ use std::fmt;
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum EncodeError {
     /// A variable-length array's length member disagrees with the array it sizes.
-    #[error("field `{field}`: length member `{length_field}` is {declared} but the array holds {actual}")]
+    #[error(
+        "field `{field}`: length member `{length_field}` is {declared} but the array holds {actual}"
+    )]
     LengthMismatch {
         /// The array field.
         field: &'static str,
@@ -94,3 +96,5 @@ pub trait Message: Sized + fmt::Debug {
     /// Decodes a message, checking the fingerprint first.
     fn decode(data: &[u8]) -> Result<Self, DecodeError>;
 }
+
+pub mod wire;
