@@ -1,0 +1,241 @@
+//! Voxel-grid downsampling (the paper's Algorithm 1, step 2): one centroid per non-empty voxel.
+//!
+//! Voxel index `floor(p / leaf)` per axis, computed in `f64` and held as `i64` (PCL's `int32`
+//! index overflows for small leaves or far points; here that case is an error, never a silent
+//! pass-through). Output voxels are sorted by their index (x-major, then y, then z), so the output
+//! is a deterministic function of the input set and order.
+
+use crate::Point;
+use crate::keys::{self, CellsError, KeyMap};
+
+/// Why a cloud could not be downsampled.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum VoxelError {
+    /// The leaf size is NaN, infinite or not positive.
+    #[error("voxel leaf size must be a finite length > 0 m, got {0}")]
+    BadLeaf(f64),
+    /// A point's voxel index is not finite or does not fit a 64-bit integer (NaN input, or a far
+    /// point with a tiny leaf).
+    #[error("point {index} {point:?} has no representable voxel index for leaf {leaf} m")]
+    NotRepresentable {
+        /// Index of the point in the input.
+        index: usize,
+        /// The point.
+        point: Point,
+        /// The leaf size.
+        leaf: f64,
+    },
+    /// The cloud spans more voxels along one axis than the grid holds (2^21).
+    #[error("cloud spans {cells} voxels along axis {axis} at leaf {leaf} m (at most 2^21)")]
+    ExtentTooLarge {
+        /// 0 = x, 1 = y, 2 = z.
+        axis: usize,
+        /// Voxels spanned.
+        cells: i128,
+        /// The leaf size.
+        leaf: f64,
+    },
+}
+
+/// The downsampled cloud.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct VoxelGrid {
+    /// Leaf size used (metres).
+    pub leaf: f64,
+    /// Centroid of each non-empty voxel, sorted by voxel index.
+    pub centroids: Vec<Point>,
+    /// Absolute voxel index (`floor(p / leaf)`) of each centroid.
+    pub indices: Vec<[i64; 3]>,
+    /// Number of input points in each voxel.
+    pub counts: Vec<u32>,
+    /// For every input point, the voxel (index into `centroids`) it fell into.
+    pub voxel_of_point: Vec<u32>,
+}
+
+impl VoxelGrid {
+    /// Number of voxels.
+    pub fn len(&self) -> usize {
+        self.centroids.len()
+    }
+
+    /// True when there are no voxels.
+    pub fn is_empty(&self) -> bool {
+        self.centroids.is_empty()
+    }
+
+    /// The input points of every voxel, as compressed rows: the points of voxel `v` are
+    /// `points[offsets[v]..offsets[v + 1]]` (indices into the input, ascending).
+    pub fn members(&self) -> VoxelMembers {
+        let mut offsets = vec![0u32; self.len() + 1];
+        for (v, c) in self.counts.iter().enumerate() {
+            offsets[v + 1] = offsets[v] + c;
+        }
+        let mut fill = offsets.clone();
+        let mut points = vec![0u32; self.voxel_of_point.len()];
+        for (i, &v) in self.voxel_of_point.iter().enumerate() {
+            points[fill[v as usize] as usize] = i as u32;
+            fill[v as usize] += 1;
+        }
+        VoxelMembers { offsets, points }
+    }
+
+    /// Heap bytes held by this result.
+    pub fn heap_bytes(&self) -> usize {
+        self.centroids.capacity() * 12
+            + self.indices.capacity() * 24
+            + self.counts.capacity() * 4
+            + self.voxel_of_point.capacity() * 4
+    }
+}
+
+/// The input points of each voxel (see [`VoxelGrid::members`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct VoxelMembers {
+    /// Row offsets, one more than there are voxels.
+    pub offsets: Vec<u32>,
+    /// Input point indices, grouped by voxel.
+    pub points: Vec<u32>,
+}
+
+impl VoxelMembers {
+    /// The input indices of voxel `v`.
+    pub fn of(&self, v: usize) -> &[u32] {
+        &self.points[self.offsets[v] as usize..self.offsets[v + 1] as usize]
+    }
+}
+
+/// Downsamples `points` to the centroid of each non-empty voxel of size `leaf`.
+///
+/// Centroids are means computed in `f64` in input order, then rounded to `f32`.
+///
+/// # Example
+/// ```
+/// use lhd_pointcloud::voxel_grid;
+/// let g = voxel_grid(&[[0.01, 0.0, 0.0], [0.03, 0.0, 0.0], [0.25, 0.0, 0.0]], 0.1).unwrap();
+/// assert_eq!(g.centroids, vec![[0.02, 0.0, 0.0], [0.25, 0.0, 0.0]]);
+/// assert_eq!(g.counts, vec![2, 1]);
+/// assert_eq!(g.voxel_of_point, vec![0, 0, 1]);
+/// ```
+pub fn voxel_grid(points: &[Point], leaf: f64) -> Result<VoxelGrid, VoxelError> {
+    if !leaf.is_finite() || leaf <= 0.0 {
+        return Err(VoxelError::BadLeaf(leaf));
+    }
+    let cells = keys::cells(points, leaf).map_err(|e| match e {
+        CellsError::NotRepresentable { index } => VoxelError::NotRepresentable {
+            index,
+            point: points[index],
+            leaf,
+        },
+        CellsError::ExtentTooLarge { axis, cells } => {
+            VoxelError::ExtentTooLarge { axis, cells, leaf }
+        }
+    })?;
+
+    // Accumulate per voxel in first-seen order. Consecutive LiDAR returns mostly share a voxel,
+    // so the last key is cached.
+    let mut map = KeyMap::with_capacity(points.len() / 4 + 16);
+    let mut sums: Vec<[f64; 3]> = Vec::new();
+    let mut counts: Vec<u32> = Vec::new();
+    let mut first_keys: Vec<u64> = Vec::new();
+    let mut voxel_of_point = Vec::with_capacity(points.len());
+    let mut last: Option<(u64, u32)> = None;
+    for (p, c) in points.iter().zip(&cells.rel) {
+        let key = keys::pack(*c);
+        let id = match last {
+            Some((k, id)) if k == key => id,
+            _ => {
+                let (id, new) = map.get_or_insert(key);
+                if new {
+                    sums.push([0.0; 3]);
+                    counts.push(0);
+                    first_keys.push(key);
+                }
+                last = Some((key, id));
+                id
+            }
+        };
+        let s = &mut sums[id as usize];
+        s[0] += p[0] as f64;
+        s[1] += p[1] as f64;
+        s[2] += p[2] as f64;
+        counts[id as usize] += 1;
+        voxel_of_point.push(id);
+    }
+
+    // Sort voxels by key, renumber.
+    let mut order: Vec<u32> = (0..first_keys.len() as u32).collect();
+    order.sort_unstable_by_key(|&id| first_keys[id as usize]);
+    let mut rank = vec![0u32; order.len()];
+    for (r, &id) in order.iter().enumerate() {
+        rank[id as usize] = r as u32;
+    }
+    let mut grid = VoxelGrid {
+        leaf,
+        centroids: Vec::with_capacity(order.len()),
+        indices: Vec::with_capacity(order.len()),
+        counts: Vec::with_capacity(order.len()),
+        voxel_of_point,
+    };
+    for &id in &order {
+        let (s, n) = (sums[id as usize], counts[id as usize]);
+        let nf = n as f64;
+        grid.centroids
+            .push([(s[0] / nf) as f32, (s[1] / nf) as f32, (s[2] / nf) as f32]);
+        grid.counts.push(n);
+        let k = first_keys[id as usize];
+        let m = (1u64 << keys::AXIS_BITS) - 1;
+        grid.indices.push([
+            cells.min[0] + ((k >> (2 * keys::AXIS_BITS)) & m) as i64,
+            cells.min[1] + ((k >> keys::AXIS_BITS) & m) as i64,
+            cells.min[2] + (k & m) as i64,
+        ]);
+    }
+    for v in &mut grid.voxel_of_point {
+        *v = rank[*v as usize];
+    }
+    Ok(grid)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn negative_coordinates_floor_not_truncate() {
+        let g = voxel_grid(&[[-0.05, 0.0, 0.0], [0.05, 0.0, 0.0]], 0.1).unwrap();
+        assert_eq!(g.len(), 2);
+        assert_eq!(g.indices, vec![[-1, 0, 0], [0, 0, 0]]);
+    }
+
+    #[test]
+    fn errors_instead_of_overflow() {
+        assert_eq!(voxel_grid(&[], 0.0).unwrap_err(), VoxelError::BadLeaf(0.0));
+        assert!(voxel_grid(&[], f64::NAN).is_err());
+        // PCL's int32 index overflows here (30 m / 1e-8 m = 3e9); we report the extent instead.
+        let far = [[0.0, 0.0, 0.0], [30.0, 0.0, 0.0]];
+        assert!(matches!(
+            voxel_grid(&far, 1e-8).unwrap_err(),
+            VoxelError::ExtentTooLarge { axis: 0, .. }
+        ));
+        assert!(matches!(
+            voxel_grid(&[[f32::MAX, 0.0, 0.0]], 1e-30).unwrap_err(),
+            VoxelError::NotRepresentable { index: 0, .. }
+        ));
+        assert!(matches!(
+            voxel_grid(&[[f32::NAN, 0.0, 0.0]], 0.1).unwrap_err(),
+            VoxelError::NotRepresentable { index: 0, .. }
+        ));
+        // A single far point with a small leaf is fine: only the extent is limited.
+        let g = voxel_grid(&[[1000.0, -1000.0, 5.0]], 1e-4).unwrap();
+        assert_eq!(g.centroids, vec![[1000.0, -1000.0, 5.0]]);
+    }
+
+    #[test]
+    fn members_invert_voxel_of_point() {
+        let pts = [[0.01, 0.0, 0.0], [0.5, 0.0, 0.0], [0.02, 0.0, 0.0]];
+        let g = voxel_grid(&pts, 0.1).unwrap();
+        let m = g.members();
+        assert_eq!(m.of(0), &[0, 2]);
+        assert_eq!(m.of(1), &[1]);
+    }
+}

@@ -1,0 +1,156 @@
+//! Property tests: the fast voxel grid, DBSCAN and nearest neighbour against the brute-force
+//! references in `lhd_pointcloud::reference`, on random clouds with duplicates, collinear and
+//! grid-aligned points, and on empty and single-point clouds.
+
+use lhd_pointcloud::{
+    DbscanParams, NOISE, Point, closest_pair, dbscan, dist2, naive, reference, voxel_grid,
+};
+use proptest::prelude::*;
+
+/// Random clouds of several kinds: uniform blobs, duplicates, points on a line, points on a
+/// lattice whose spacing equals eps or the leaf (the boundary cases of `<=` and `floor`).
+fn cloud() -> impl Strategy<Value = Vec<Point>> {
+    let uniform = prop::collection::vec(prop::array::uniform3(-1.0f32..1.0), 0..120);
+    let duplicates = (
+        prop::collection::vec(prop::array::uniform3(-0.3f32..0.3), 1..8),
+        1usize..12,
+    )
+        .prop_map(|(base, k)| {
+            base.iter()
+                .flat_map(|p| std::iter::repeat_n(*p, k))
+                .collect()
+        });
+    let collinear = prop::collection::vec(-2.0f32..2.0, 0..80)
+        .prop_map(|t| t.into_iter().map(|s| [s, 0.5 * s, -0.25 * s]).collect());
+    let lattice = prop::collection::vec(prop::array::uniform3(-6i32..6), 0..150).prop_map(|v| {
+        v.into_iter()
+            .map(|c| [c[0] as f32 * 0.1, c[1] as f32 * 0.1, c[2] as f32 * 0.1])
+            .collect()
+    });
+    // Binary-exact spacing: distances of exactly eps = 0.125 or 0.25 occur.
+    let exact_lattice =
+        prop::collection::vec(prop::array::uniform3(-5i32..5), 0..150).prop_map(|v| {
+            v.into_iter()
+                .map(|c| {
+                    [
+                        c[0] as f32 * 0.125,
+                        c[1] as f32 * 0.125,
+                        c[2] as f32 * 0.125,
+                    ]
+                })
+                .collect()
+        });
+    let single = prop::array::uniform3(-100.0f32..100.0).prop_map(|p| vec![p]);
+    prop_oneof![
+        uniform,
+        duplicates,
+        collinear,
+        lattice,
+        exact_lattice,
+        single,
+        Just(Vec::new())
+    ]
+}
+
+/// The partition of core points, as a canonical form: for each core point, the smallest core
+/// index in its cluster.
+fn core_partition(c: &lhd_pointcloud::Clustering) -> Vec<Option<usize>> {
+    let labels = c.labels();
+    (0..labels.len())
+        .map(|i| {
+            c.is_core(i)
+                .then(|| (0..labels.len()).find(|&j| c.is_core(j) && labels[j] == labels[i]))
+                .flatten()
+        })
+        .collect()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(300))]
+
+    #[test]
+    fn voxel_centroids_match_reference(pts in cloud(), leaf in prop_oneof![Just(0.1), Just(0.125), 0.01f64..0.5]) {
+        let g = voxel_grid(&pts, leaf).unwrap();
+        let r = reference::voxel_centroids(&pts, leaf);
+        prop_assert_eq!(g.len(), r.len());
+        for (v, (idx, c, n)) in r.iter().enumerate() {
+            prop_assert_eq!(g.indices[v], *idx);
+            prop_assert_eq!(g.centroids[v], *c);
+            prop_assert_eq!(g.counts[v], *n);
+        }
+        // Each point is in the voxel it claims.
+        for (i, p) in pts.iter().enumerate() {
+            let v = g.voxel_of_point[i] as usize;
+            let want = [0, 1, 2].map(|a| (p[a] as f64 / leaf).floor() as i64);
+            prop_assert_eq!(g.indices[v], want);
+        }
+        prop_assert_eq!(naive::voxel_grid(&pts, leaf), g.centroids);
+    }
+
+    #[test]
+    fn dbscan_matches_reference(
+        pts in cloud(),
+        eps in prop_oneof![Just(0.1), Just(0.11), Just(0.125), Just(0.25), 0.02f64..0.4],
+        min_pts in 1usize..7,
+    ) {
+        let params = DbscanParams { eps, min_pts };
+        let fast = dbscan(&pts, &params).unwrap();
+        let slow = reference::dbscan(&pts, &params);
+        prop_assert_eq!(fast.core(), slow.core());
+        prop_assert_eq!(core_partition(&fast), core_partition(&slow));
+        // With border points by nearest core neighbour, the whole labelling is determined.
+        prop_assert_eq!(fast.labels(), slow.labels());
+        prop_assert_eq!(fast.sizes(), slow.sizes());
+        let base = naive::dbscan(&pts, &params);
+        prop_assert_eq!(base.labels(), fast.labels());
+        // Definitions hold: noise points have no core point within eps; sizes add up.
+        let eps2 = eps * eps;
+        for (i, &l) in fast.labels().iter().enumerate() {
+            if l == NOISE {
+                prop_assert!(!(0..pts.len()).any(|j| fast.is_core(j) && dist2(&pts[i], &pts[j]) <= eps2));
+            }
+        }
+        prop_assert_eq!(fast.sizes().iter().sum::<usize>() + fast.noise(), pts.len());
+    }
+
+    #[test]
+    fn closest_pair_matches_reference(a in cloud(), b in cloud()) {
+        let fast = closest_pair(&a, &b);
+        let slow = reference::closest_pair(&a, &b);
+        match (fast, slow) {
+            (None, None) => {}
+            (Some(f), Some((d, _, _))) => {
+                prop_assert!((f.distance - d).abs() <= 1e-12, "{} vs {}", f.distance, d);
+                prop_assert_eq!(f.query, a[f.query_index]);
+                prop_assert_eq!(f.target, b[f.target_index]);
+                prop_assert!((dist2(&f.query, &f.target).sqrt() - f.distance).abs() <= 1e-15);
+            }
+            (f, s) => prop_assert!(false, "fast {:?} vs reference {:?}", f, s),
+        }
+    }
+}
+
+#[test]
+fn a_dense_blob_uses_memory_linear_in_points() {
+    // 5,000 points in a 10 cm cube: every point is everyone's neighbour (25 million pairs), the
+    // case where stored neighbour lists explode. Memory stays a few dozen bytes per point.
+    let mut pts = Vec::new();
+    for i in 0..5_000u32 {
+        let h = i.wrapping_mul(2_654_435_761);
+        pts.push([
+            (h % 97) as f32 * 0.001,
+            ((h >> 8) % 89) as f32 * 0.001,
+            ((h >> 16) % 83) as f32 * 0.001,
+        ]);
+    }
+    let c = dbscan(
+        &pts,
+        &DbscanParams {
+            eps: 0.2,
+            min_pts: 4,
+        },
+    )
+    .unwrap();
+    assert_eq!(c.sizes(), &[5_000]);
+    assert!(c.work_bytes() < 200 * pts.len(), "{} bytes", c.work_bytes());
+}
