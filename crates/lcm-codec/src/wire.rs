@@ -175,6 +175,9 @@ pub fn to_len(value: i64, field: &'static str) -> Result<usize, DecodeError> {
     })
 }
 
+/// The most elements a decoder accepts in an array whose elements occupy no bytes on the wire.
+pub const MAX_EMPTY_ELEMENTS: usize = 1 << 16;
+
 /// A cursor over received bytes that never reads past the end and never trusts a length.
 #[derive(Debug, Clone)]
 pub struct Reader<'a> {
@@ -226,9 +229,11 @@ impl<'a> Reader<'a> {
         self.take(T::SIZE).map(T::get)
     }
 
-    /// Checks, before anything is allocated, that `count` elements of at least `min_size` bytes
-    /// each can fit in the remaining input. Elements that may occupy no bytes at all count as
-    /// one byte, so a tiny message cannot make the decoder build a huge array of empty elements.
+    /// Checks, before anything is allocated, that `count` elements of `elem_size` bytes each
+    /// fit in the remaining input. Elements that occupy no bytes at all (rows of a
+    /// `[rows][cols]` array with `cols = 0`, structs made only of empty arrays) are allowed up to
+    /// [`MAX_EMPTY_ELEMENTS`], so a tiny message cannot make the decoder build a huge array of
+    /// empty elements.
     ///
     /// # Errors
     /// [`DecodeError::InvalidLength`] when they cannot.
@@ -236,15 +241,23 @@ impl<'a> Reader<'a> {
     pub fn check_count(
         &self,
         count: usize,
-        min_size: usize,
+        elem_size: usize,
         field: &'static str,
     ) -> Result<(), DecodeError> {
-        match count.checked_mul(min_size.max(1)) {
-            Some(bytes) if bytes <= self.remaining() => Ok(()),
-            _ => Err(DecodeError::InvalidLength {
+        let fits = if elem_size == 0 {
+            count <= MAX_EMPTY_ELEMENTS
+        } else {
+            count
+                .checked_mul(elem_size)
+                .is_some_and(|bytes| bytes <= self.remaining())
+        };
+        if fits {
+            Ok(())
+        } else {
+            Err(DecodeError::InvalidLength {
                 field,
                 length: i64::try_from(count).unwrap_or(i64::MAX),
-            }),
+            })
         }
     }
 

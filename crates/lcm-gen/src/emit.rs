@@ -14,6 +14,11 @@ pub struct Options {
     pub codec_path: String,
     /// Emit `pub use self::<package>::*;` for every package.
     pub reexport: bool,
+    /// When set, also emit `pub(crate) fn lcm_random(g, depth) -> Self` for every type (random
+    /// values for conformance tests), preceded by this attribute (e.g. `#[cfg(test)]`).
+    /// `g` yields random `u64`s; lengths are drawn in 0..5 (0 from nesting depth 3 on), so
+    /// generators in other languages can reproduce the same values draw by draw.
+    pub random: Option<String>,
 }
 
 impl Default for Options {
@@ -21,6 +26,7 @@ impl Default for Options {
         Options {
             codec_path: "::lcm_codec".to_owned(),
             reexport: true,
+            random: None,
         }
     }
 }
@@ -144,6 +150,7 @@ fn bulk(ty: &TypeRef) -> Option<Primitive> {
 struct Ctx<'a> {
     schema: &'a Schema,
     codec: &'a str,
+    random: Option<&'a str>,
     /// Path prefix from the current module to the root of the generated code.
     root: &'static str,
     names: &'a BTreeMap<TypeName, String>,
@@ -341,7 +348,22 @@ impl Ctx<'_> {
                     );
                 }
                 let v = format!("v{depth}");
-                let min = self.schema.min_size(&m.ty, rest);
+                // Size of one element, known now: constant sizes and the (already decoded)
+                // values of the inner length members.
+                let mut min = format!("{}usize", self.schema.min_size(&m.ty, &[]));
+                for d in rest {
+                    match d {
+                        Dim::Const { size, .. } => {
+                            let _ = write!(min, ".saturating_mul({size})");
+                        }
+                        Dim::Var { member } => {
+                            let _ = write!(
+                                min,
+                                ".saturating_mul(usize::try_from(m_{member}).unwrap_or(0))"
+                            );
+                        }
+                    }
+                }
                 format!(
                     "{{ let {n} = {codec}::wire::to_len({len}, {field:?})?; r.check_count({n}, {min}, {field:?})?; \
                      let mut {v} = ::std::vec::Vec::with_capacity({n}); for _ in 0..{n} {{ {v}.push({}); }} {v} }}",
@@ -508,6 +530,10 @@ impl Ctx<'_> {
             fields.join(", ")
         );
 
+        if let Some(attr) = self.random {
+            self.emit_random(out, s, name, attr);
+        }
+
         // Message.
         let _ = writeln!(out, "{ind}impl {codec}::Message for {name} {{");
         let _ = writeln!(out, "        const FINGERPRINT: u64 = {fp:#018x};");
@@ -521,6 +547,82 @@ impl Ctx<'_> {
             "        fn decode(data: &[u8]) -> ::core::result::Result<Self, {codec}::DecodeError> {{\n            {codec}::wire::decode_message(data, {fp:#018x}, {full:?})\n        }}\n{ind}}}\n"
         );
         Ok(())
+    }
+}
+
+impl Ctx<'_> {
+    fn random_expr(&self, s: &Struct, m: &Member, dims: &[Dim]) -> String {
+        match dims.split_first() {
+            None => match &m.ty {
+                TypeRef::Primitive(p) => {
+                    let is_len = s.members.iter().any(|o| {
+                        o.dims
+                            .iter()
+                            .any(|d| matches!(d, Dim::Var { member } if *member == m.name))
+                    });
+                    if is_len {
+                        return format!(
+                            "(if depth >= 3 {{ let _ = g(); 0 }} else {{ g() % 5 }}) as {}",
+                            prim_rust(*p)
+                        );
+                    }
+                    match p {
+                        Primitive::I8 => "g() as i8".to_owned(),
+                        Primitive::I16 => "g() as i16".to_owned(),
+                        Primitive::I32 => "g() as i32".to_owned(),
+                        Primitive::I64 => "g() as i64".to_owned(),
+                        Primitive::Byte => "g() as u8".to_owned(),
+                        Primitive::Bool => "g() & 1 == 1".to_owned(),
+                        Primitive::F32 => "(g() as i32) as f32 / 65536.0".to_owned(),
+                        Primitive::F64 => "(g() as i64) as f64 / 4096.0".to_owned(),
+                        Primitive::String => "{ let n = g() % 8; (0..n).map(|_| char::from(b'a' + (g() % 26) as u8)).collect::<::std::string::String>() }".to_owned(),
+                    }
+                }
+                TypeRef::Struct(t) => format!("{}::lcm_random(g, depth + 1)", self.struct_path(t)),
+            },
+            Some((Dim::Const { .. }, rest)) => {
+                format!(
+                    "::core::array::from_fn(|_| {})",
+                    self.random_expr(s, m, rest)
+                )
+            }
+            Some((Dim::Var { member }, rest)) => format!(
+                "(0..usize::try_from(m_{member}).unwrap_or(0)).map(|_| {}).collect::<::std::vec::Vec<_>>()",
+                self.random_expr(s, m, rest)
+            ),
+        }
+    }
+
+    fn emit_random(&self, out: &mut String, s: &Struct, name: &str, attr: &str) {
+        let _ = writeln!(out, "    {attr}");
+        let _ = writeln!(out, "    impl {name} {{");
+        let _ = writeln!(
+            out,
+            "        /// A random value (conformance tests): draws from `g` member by member."
+        );
+        let _ = writeln!(out, "        #[allow(dead_code, unused_variables)]");
+        let _ = writeln!(
+            out,
+            "        pub(crate) fn lcm_random(g: &mut dyn FnMut() -> u64, depth: usize) -> Self {{"
+        );
+        for m in &s.members {
+            let _ = writeln!(
+                out,
+                "            let m_{} = {};",
+                m.name,
+                self.random_expr(s, m, &m.dims)
+            );
+        }
+        let fields: Vec<String> = s
+            .members
+            .iter()
+            .map(|m| format!("{}: m_{}", ident(&m.name), m.name))
+            .collect();
+        let _ = writeln!(
+            out,
+            "            Self {{ {} }}\n        }}\n    }}\n",
+            fields.join(", ")
+        );
     }
 }
 
@@ -615,6 +717,7 @@ pub fn generate(schema: &Schema, options: &Options) -> Result<String, Error> {
         let ctx = Ctx {
             schema,
             codec: &options.codec_path,
+            random: options.random.as_deref(),
             root: if package.is_empty() { "self" } else { "super" },
             names: &names,
         };

@@ -30,6 +30,18 @@ include!(concat!(env!("OUT_DIR"), "/lhd_msgs.rs"));
 
 pub mod channels;
 
+/// The conformance corpus (`crates/lcm-gen/tests/corpus`), for the tests only.
+#[cfg(test)]
+#[allow(missing_docs, unreachable_pub, dead_code)]
+pub(crate) mod corpus {
+    include!(concat!(env!("OUT_DIR"), "/corpus.rs"));
+}
+
+#[cfg(test)]
+mod conformance;
+#[cfg(test)]
+mod fuzz;
+
 /// The LCM type name (`lhd.point_cloud_t`) of the type with this fingerprint, if it is one of
 /// ours. The log tools use it to name the type of each channel.
 pub fn type_name_for_fingerprint(fingerprint: u64) -> Option<&'static str> {
