@@ -9,9 +9,7 @@ pub enum Error {
     /// `lcm_create` returned NULL: a malformed URL, an unknown provider, or (udpm) a socket that
     /// could not be set up, most often because there is no route for multicast.
     #[error(
-        "cannot create an LCM instance for `{url}`: {reason}. For udpm:// without a network \
-         route for multicast, add one on loopback: `sudo ip link set lo multicast on && \
-         sudo ip route add 224.0.0.0/4 dev lo` (LCM's own details, if any, are on stderr)"
+        "cannot create an LCM instance for `{url}`: {reason} (liblcm's own details, if any, are on stderr)"
     )]
     Create {
         /// The URL that was passed to `lcm_create`.

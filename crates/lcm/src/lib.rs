@@ -486,7 +486,9 @@ fn diagnose_create_failure(url: &str) -> String {
             Err(e) => e.reason,
             Ok(u) => format!(
                 "liblcm could not set up a multicast socket on {}:{} (no route for \
-                 multicast, the port is unusable, or the group cannot be joined)",
+                 multicast, the port is unusable, or the group cannot be joined). Without a \
+                 network route for multicast, add one on loopback: `sudo ip link set lo \
+                 multicast on && sudo ip route add 224.0.0.0/4 dev lo`",
                 u.group, u.port
             ),
         },
