@@ -496,7 +496,9 @@ fn diagnose_create_failure(url: &str) -> String {
             "liblcm could not open the log file (missing, unreadable, or bad options)".to_owned()
         }
         "memq" => "the memq provider takes no network or options: use `memq://`".to_owned(),
-        other => format!("unknown provider `{other}` (liblcm 1.3.1 knows udpm, memq, file, tcpq)"),
+        other => format!(
+            "unknown provider `{other}` (liblcm 1.3.1 knows udpm, mpudpm, memq, file, tcpq)"
+        ),
     }
 }
 
