@@ -41,6 +41,8 @@ pub(crate) mod corpus {
 mod conformance;
 #[cfg(test)]
 mod fuzz;
+#[cfg(test)]
+mod java;
 
 /// The LCM type name (`lhd.point_cloud_t`) of the type with this fingerprint, if it is one of
 /// ours. The log tools use it to name the type of each channel.
