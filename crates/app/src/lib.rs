@@ -5,7 +5,8 @@
 //! - [`cli`]: the flags every program has (`--config`, `--set`, `--lcm-url`, `-v`);
 //! - [`shutdown`]: a flag raised by Ctrl-C / SIGTERM;
 //! - [`clock`]: microsecond wall-clock stamps as LCM messages carry them;
-//! - [`rate`]: a rate meter for loop and message rates.
+//! - [`rate`]: a rate meter for loop and message rates;
+//! - [`heartbeat`]: the `heartbeat_t` every program publishes about once a second.
 //!
 //! This crate is part of the binaries' edge: it reads files and the environment, and uses
 //! `anyhow` for context chains. Pure libraries never depend on it.
@@ -14,6 +15,7 @@
 pub mod cli;
 pub mod clock;
 pub mod config;
+pub mod heartbeat;
 pub mod rate;
 pub mod shutdown;
 
