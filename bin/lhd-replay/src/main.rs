@@ -1,0 +1,115 @@
+//! `lhd-replay`: plays, inspects, exports and repairs LCM log files (ours or `lcm-logger`'s).
+//!
+//! * `play LOG`: publishes the log with its original timing scaled by `--speed` (or `--fast`),
+//!   `--loop`, `--start`/`--end` offsets in seconds, a channel regex and renaming, a progress bar
+//!   with the log time, and pause/resume from the keyboard (space) on a terminal.
+//! * `info LOG`: channels, counts, rates, sizes, duration and message types (`--json`).
+//! * `export LOG --out DIR`: point clouds as PLY or PCD files, other channels as CSV or JSON lines.
+//! * `repair LOG OUT`: a clean copy with every intact event.
+//!
+//! A damaged log (cut off, garbage inside) yields every intact event; each command says what it
+//! skipped.
+
+mod export;
+mod info;
+mod play;
+mod types;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use lcm_log::{LogItem, LogReader, LogWriter};
+
+#[derive(Debug, Parser)]
+#[command(version, about = "Play, inspect, export and repair LCM log files")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Publish a log over LCM with its original timing (scaled).
+    Play(play::PlayArgs),
+    /// Describe a log: channels, counts, rates, sizes, duration, types.
+    Info(info::InfoArgs),
+    /// Write the messages of a log to files: point clouds as PLY/PCD, the rest as CSV/JSON lines.
+    Export(export::ExportArgs),
+    /// Write a clean copy of a damaged log: every intact event, nothing else.
+    Repair(RepairArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct RepairArgs {
+    /// The damaged log.
+    input: PathBuf,
+    /// The clean copy to write.
+    output: PathBuf,
+    /// Overwrite OUTPUT if it exists.
+    #[arg(long)]
+    overwrite: bool,
+    /// Renumber the events 0, 1, 2, ... (default: keep their numbers).
+    #[arg(long)]
+    renumber: bool,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let verbose = match &cli.command {
+        Command::Play(a) => a.common.verbose,
+        _ => 0,
+    };
+    lhd_app::init_tracing(verbose);
+    let r = match cli.command {
+        Command::Play(a) => play::run(a),
+        Command::Info(a) => info::run(a),
+        Command::Export(a) => export::run(a),
+        Command::Repair(a) => repair(a),
+    };
+    match r {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("lhd-replay: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Prints one skipped region the way every command reports it.
+pub(crate) fn report_skip(path: &std::path::Path, s: &lcm_log::Skipped) -> String {
+    format!("{}: {s}", path.display())
+}
+
+fn repair(a: RepairArgs) -> Result<ExitCode> {
+    let mut reader = LogReader::open(&a.input)?;
+    let mut writer = LogWriter::create(&a.output, a.overwrite)?;
+    let mut kept = 0u64;
+    while let Some(item) = reader.next_item()? {
+        match item {
+            LogItem::Event(mut e) => {
+                if a.renumber {
+                    e.event_number = kept as i64;
+                }
+                writer
+                    .write_event(&e)
+                    .with_context(|| format!("writing {}", a.output.display()))?;
+                kept += 1;
+            }
+            LogItem::Skipped(s) => eprintln!("{}", report_skip(&a.input, &s)),
+        }
+    }
+    writer
+        .sync()
+        .with_context(|| format!("writing {}", a.output.display()))?;
+    println!(
+        "repaired {} -> {}: {} events kept, {} damaged regions ({} bytes) dropped",
+        a.input.display(),
+        a.output.display(),
+        kept,
+        reader.skipped().len(),
+        reader.skipped_bytes()
+    );
+    Ok(ExitCode::SUCCESS)
+}
