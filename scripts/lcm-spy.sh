@@ -8,7 +8,8 @@
 # `lcm-gen -j` and `javac` when the jar is missing or older than any definition.
 # Without --lcm-url, LCM_DEFAULT_URL or LCM's default udpm://239.255.76.67:7667?ttl=0 is used.
 # Environment: LCM_JAR (default /usr/share/java/lcm.jar), JCHART2D_JAR
-# (default /usr/share/java/jchart2d.jar), LHD_TYPES_JAR (default build/lhd_types.jar).
+# (default /usr/share/java/jchart2d.jar), LHD_TYPES_JAR (default build/lhd_types.jar);
+# for tests: LCM_SPY_MAIN (default lcm.spy.Spy) and LCM_SPY_EXTRA_CP (appended to the classpath).
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -23,7 +24,7 @@ while [ $# -gt 0 ]; do
         --lcm-url) url="$2"; shift 2 ;;
         --lcm-url=*) url="${1#--lcm-url=}"; shift ;;
         -l) url="$2"; shift 2 ;;
-        -h|--help) sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        -h|--help) sed -n '2,13p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
         *) args+=("$1"); shift ;;
     esac
 done
@@ -57,5 +58,6 @@ fi
 
 spy_args=()
 if [ -n "$url" ]; then spy_args+=("--lcm-url=$url"); fi
-exec java -Djava.net.preferIPv4Stack=true \
-    -cp "$LCM_JAR:$JCHART2D_JAR:$TYPES_JAR" lcm.spy.Spy "${spy_args[@]}" "${args[@]}"
+cp="$LCM_JAR:$JCHART2D_JAR:$TYPES_JAR${LCM_SPY_EXTRA_CP:+:$LCM_SPY_EXTRA_CP}"
+exec java -Djava.net.preferIPv4Stack=true -cp "$cp" "${LCM_SPY_MAIN:-lcm.spy.Spy}" \
+    ${spy_args[@]+"${spy_args[@]}"} ${args[@]+"${args[@]}"}

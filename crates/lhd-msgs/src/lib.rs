@@ -43,6 +43,8 @@ mod conformance;
 mod fuzz;
 #[cfg(test)]
 mod java;
+#[cfg(test)]
+mod spy;
 
 /// The LCM type name (`lhd.point_cloud_t`) of the type with this fingerprint, if it is one of
 /// ours. The log tools use it to name the type of each channel.
