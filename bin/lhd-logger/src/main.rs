@@ -97,6 +97,10 @@ fn main() -> ExitCode {
     }
 }
 
+/// Consecutive failures of LCM's dispatch before the logger gives up (a single one is usually a
+/// signal interrupting the wait).
+const MAX_HANDLE_ERRORS: u32 = 20;
+
 fn check_non_negative(name: &str, v: f64) -> Result<()> {
     if !(v.is_finite() && v >= 0.0) {
         bail!("logger.{name} must be a non-negative number, got {v}");
@@ -256,13 +260,23 @@ fn run(cli: Cli) -> Result<ExitCode> {
     let deadline = cli.duration.map(|d| started + Duration::from_secs_f64(d));
     let mut lost_at_last_hb = 0u64;
     let mut lcm_error = None;
+    let mut handle_errors = 0u32;
     while !shutdown.requested() && !shared.failed.load(Ordering::SeqCst) {
         if deadline.is_some_and(|d| Instant::now() >= d) {
             break;
         }
-        if let Err(e) = lcm.handle_timeout(Duration::from_millis(100)) {
-            lcm_error = Some(e);
-            break;
+        match lcm.handle_timeout(Duration::from_millis(100)) {
+            Ok(_) => handle_errors = 0,
+            // A signal interrupts the wait (liblcm returns -1 on EINTR): not a failure.
+            Err(_) if shutdown.requested() => break,
+            Err(e) => {
+                handle_errors += 1;
+                if handle_errors >= MAX_HANDLE_ERRORS {
+                    lcm_error = Some(e);
+                    break;
+                }
+                tracing::debug!("lcm_handle_timeout: {e} (retrying)");
+            }
         }
         if let Some(hb) = &mut hb
             && hb.due(Instant::now())
