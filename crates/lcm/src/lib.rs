@@ -33,6 +33,11 @@
 //!   returned.
 //! * Calling `handle` from inside a handler returns [`Error::Reentrant`].
 //!
+//! ```compile_fail
+//! fn must_be_send<T: Send>() {}
+//! must_be_send::<lcm::Lcm>(); // does not compile: an `Lcm` stays on its thread
+//! ```
+//!
 //! A [`Subscription`] keeps its `Lcm`'s C instance alive, so it can never dangle: the C instance
 //! is destroyed when the `Lcm` and all its subscriptions are gone.
 #![warn(missing_docs)]

@@ -467,3 +467,41 @@ fn fileno_is_a_descriptor() {
     assert!(fd >= 0, "{fd}");
     assert_eq!(lcm.fileno(), fd);
 }
+
+#[test]
+fn handlers_may_publish_and_subscribe() {
+    // A detector's pattern: publish a result from inside the handler of its input. And a handler
+    // that subscribes a new handler while the dispatch runs.
+    let lcm = Rc::new(memq());
+    let weak = Rc::downgrade(&lcm);
+    let _echo = lcm
+        .subscribe("IN", move |m| {
+            let lcm = weak.upgrade().unwrap();
+            let mut reply = b"re:".to_vec();
+            reply.extend_from_slice(m.data);
+            lcm.publish("OUT", &reply).unwrap();
+        })
+        .unwrap();
+    let (_out, out_log) = recorder(&lcm, "OUT");
+
+    let late: Rc<RefCell<Vec<(Subscription, Log)>>> = Rc::default();
+    let (weak, l) = (Rc::downgrade(&lcm), late.clone());
+    let _spawner = lcm
+        .subscribe("SPAWN", move |_| {
+            let lcm = weak.upgrade().unwrap();
+            l.borrow_mut().push(recorder(&lcm, "LATE"));
+        })
+        .unwrap();
+
+    lcm.publish("IN", b"a").unwrap();
+    lcm.publish("SPAWN", b"").unwrap();
+    lcm.publish("IN", b"b").unwrap();
+    drain(&lcm);
+    lcm.publish("LATE", b"z").unwrap();
+    drain(&lcm);
+    let outs: Vec<Vec<u8>> = out_log.borrow().iter().map(|(_, d)| d.clone()).collect();
+    assert_eq!(outs, [b"re:a".to_vec(), b"re:b".to_vec()]);
+    let late = late.borrow();
+    assert_eq!(late.len(), 1);
+    assert_eq!(channels(&late[0].1), ["LATE"]);
+}
