@@ -12,12 +12,14 @@
 
 mod device;
 mod dh;
+mod machine;
 
 pub use device::{
     DevicePose, Inclinations, JointAngles, JointCandidates, SensorOffsets, WorkingDevice,
     WorkingDeviceConfig,
 };
 pub use dh::{DhChain, DhLink};
+pub use machine::{LidarMountConfig, MachineConfig, NamedBoxConfig};
 
 /// Everything that can go wrong in this crate.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
