@@ -1,0 +1,379 @@
+//! Configuration of the simulated world (deserialised from `config/sim.toml` by the binaries).
+//!
+//! Every field is documented, with its shipped default, in `config/sim.toml`; this module only
+//! gives the shapes and the validation. `#[serde(deny_unknown_fields)]` everywhere, so a typo in a
+//! file or in a `--set` override is an error, not a silently ignored key.
+
+use serde::Deserialize;
+
+use crate::SimError;
+
+/// The whole simulator configuration: scene, LHD, truck, LiDAR and inclinometers.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SimConfig {
+    /// The mine: drift, loading bay, ore pile and the truck's default parking pose.
+    pub scene: SceneConfig,
+    /// The true geometry of the LHD (which may differ from the detector's `machine.toml`).
+    pub lhd: LhdConfig,
+    /// The true geometry of the truck.
+    pub truck: TruckConfig,
+    /// The LiDAR model.
+    pub lidar: LidarConfig,
+    /// The inclinometer models.
+    pub inclinometers: InclinometersConfig,
+}
+
+/// The drift, its loading bay and the ore pile (world frame `W`).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SceneConfig {
+    /// Seed of the wall and roof roughness: the shape of the mine, independent of sensor noise.
+    pub seed: u64,
+    /// Start of the drift along x (an end face closes it), m.
+    pub x_min: f64,
+    /// End of the drift along x (an end face closes it), m.
+    pub x_max: f64,
+    /// Drift width, m.
+    pub drift_width: f64,
+    /// Height of the vertical walls in the drift, m.
+    pub wall_height: f64,
+    /// Height of the arched roof at the drift's centre line, m.
+    pub crown_height: f64,
+    /// Where the loading bay starts along x (start of its full section), m.
+    pub bay_x_start: f64,
+    /// Length of the loading bay's full section along x, m.
+    pub bay_length: f64,
+    /// Width of the loading bay (centred on the drift's centre line), m.
+    pub bay_width: f64,
+    /// Wall height in the loading bay, m.
+    pub bay_wall_height: f64,
+    /// Crown height in the loading bay, m.
+    pub bay_crown_height: f64,
+    /// Length over which the section blends from drift to bay (each end), m.
+    pub bay_transition: f64,
+    /// Amplitude of the wall and roof roughness (peak displacement), m.
+    pub roughness: f64,
+    /// Longest wavelength of the roughness noise, m.
+    pub roughness_wavelength: f64,
+    /// Amplitude of the floor roughness, m.
+    pub floor_roughness: f64,
+    /// Mesh spacing along the drift and around its section, m.
+    pub mesh_spacing: f64,
+    /// The ore pile.
+    pub pile: PileConfig,
+    /// Where the truck is parked unless a scenario moves it.
+    pub truck_pose: PlanarPose,
+}
+
+/// A mound of broken ore on the floor.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PileConfig {
+    /// Centre of the pile's footprint, world x, m.
+    pub x: f64,
+    /// Centre of the pile's footprint, world y, m.
+    pub y: f64,
+    /// Half length of the footprint along x, m.
+    pub half_length: f64,
+    /// Half width of the footprint along y, m.
+    pub half_width: f64,
+    /// Peak height, m.
+    pub height: f64,
+    /// Roughness amplitude of the pile's surface, m.
+    pub roughness: f64,
+}
+
+/// A pose on the floor: position (x, y) and heading about z.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlanarPose {
+    /// World x, m.
+    pub x: f64,
+    /// World y, m.
+    pub y: f64,
+    /// Heading about world z, rad.
+    pub yaw: f64,
+}
+
+/// An axis-aligned box given by its corners.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BoxConfig {
+    /// Minimum corner, m.
+    pub min: [f64; 3],
+    /// Maximum corner, m.
+    pub max: [f64; 3],
+}
+
+/// The true LHD geometry. All numbers in the frames of ARCHITECTURE.md.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct LhdConfig {
+    /// Boom pivot in the base frame `B`, m.
+    pub boom_pivot: [f64; 3],
+    /// Boom length, pivot to bucket hinge, m.
+    pub boom_length: f64,
+    /// Lateral position of the two boom arms (y = +-boom_arm_y), m.
+    pub boom_arm_y: f64,
+    /// Width (y) of each boom arm, m.
+    pub boom_arm_width: f64,
+    /// Thickness of each boom arm (perpendicular to the boom line, in the machine's plane), m.
+    pub boom_arm_thickness: f64,
+    /// Bucket width along the pin (y in [-w/2, w/2] of frame `K`), m.
+    pub bucket_width: f64,
+    /// Bucket side profile in the x-z plane of `K`: a convex polygon (x, z), m.
+    pub bucket_profile: Vec<[f64; 2]>,
+    /// Tooth tip in `K`, m. The teeth are a bar from the cutting edge to this x.
+    pub tooth_tip: [f64; 3],
+    /// Thickness (z) of the tooth bar, m.
+    pub tooth_thickness: f64,
+    /// Front frame box in `B`.
+    pub front_frame: BoxConfig,
+    /// Rear frame box in `B`.
+    pub rear_frame: BoxConfig,
+    /// Joint limits of the boom, rad: scenarios outside them are rejected.
+    pub q1_range: [f64; 2],
+    /// Joint limits of the bucket, rad.
+    pub q2_range: [f64; 2],
+}
+
+/// One named box of the truck, in the truck frame `T`.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TruckPartConfig {
+    /// Part name (`floor`, `left_wall`, ...), reported as the nearest truck part.
+    pub name: String,
+    /// Minimum corner in `T`, m.
+    pub min: [f64; 3],
+    /// Maximum corner in `T`, m.
+    pub max: [f64; 3],
+}
+
+/// The true truck geometry.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TruckConfig {
+    /// Its parts as boxes in `T`.
+    pub parts: Vec<TruckPartConfig>,
+}
+
+/// The LiDAR model.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct LidarConfig {
+    /// Optical centre in the base frame `B` (`T_BL` translation), m.
+    pub position: [f64; 3],
+    /// Mount attitude (roll, pitch, yaw) of `L` in `B`, rad; `R_BL = Rz(yaw) Ry(-pitch) Rx(roll)`.
+    pub rpy: [f64; 3],
+    /// Horizontal field of view, degrees, centred on the optical axis.
+    pub azimuth_fov_deg: f64,
+    /// Vertical field of view, degrees, centred on the optical axis.
+    pub elevation_fov_deg: f64,
+    /// Horizontal angular step, degrees.
+    pub azimuth_resolution_deg: f64,
+    /// Vertical angular step, degrees.
+    pub elevation_resolution_deg: f64,
+    /// Scan rate, Hz.
+    pub rate_hz: f64,
+    /// Returns closer than this are dropped, m.
+    pub min_range: f64,
+    /// Returns farther than this are dropped, m.
+    pub max_range: f64,
+    /// Standard deviation of the Gaussian range noise, m.
+    pub range_noise: f64,
+    /// Probability that a ray which hit something returns nothing.
+    pub dropout: f64,
+    /// Dust: probability per metre of path that a ray returns from a dust particle.
+    pub dust_density: f64,
+    /// Dust only exists within this range of the sensor, m.
+    pub dust_max_range: f64,
+}
+
+/// One inclinometer channel.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SensorConfig {
+    /// Standard deviation of the white noise, rad.
+    pub noise_std: f64,
+    /// Constant bias (mounting offset), rad.
+    pub bias: f64,
+    /// Output quantum, rad (0 = none).
+    pub quantum: f64,
+    /// First-order low-pass time constant, s (0 = none).
+    pub time_constant: f64,
+}
+
+/// The inclinometers on boom, bucket and chassis.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct InclinometersConfig {
+    /// Sample rate of all sensors, Hz.
+    pub rate_hz: f64,
+    /// Boom sensor (axis along the boom line).
+    pub boom: SensorConfig,
+    /// Bucket sensor (axis along `K`'s x axis).
+    pub bucket: SensorConfig,
+    /// Chassis pitch channel.
+    pub chassis_pitch: SensorConfig,
+    /// Chassis roll channel.
+    pub chassis_roll: SensorConfig,
+}
+
+fn check(ok: bool, what: &str) -> Result<(), SimError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(SimError::Config(what.to_string()))
+    }
+}
+
+fn check_box(b: &BoxConfig, what: &str) -> Result<(), SimError> {
+    check(
+        (0..3).all(|i| b.min[i].is_finite() && b.max[i].is_finite() && b.min[i] < b.max[i]),
+        &format!("{what}: min must be below max on every axis"),
+    )
+}
+
+impl SimConfig {
+    /// Checks ranges and consistency; every simulator constructor calls it.
+    pub fn validate(&self) -> Result<(), SimError> {
+        let s = &self.scene;
+        check(s.x_min < s.x_max, "scene.x_min must be below scene.x_max")?;
+        check(s.drift_width > 0.0, "scene.drift_width must be positive")?;
+        check(
+            s.wall_height > 0.0 && s.crown_height > s.wall_height,
+            "scene: 0 < wall_height < crown_height",
+        )?;
+        check(
+            s.crown_height - s.wall_height <= s.drift_width / 2.0,
+            "scene: the roof's rise (crown - wall height) must not exceed half the drift width",
+        )?;
+        check(
+            s.bay_width >= s.drift_width
+                && s.bay_wall_height >= s.wall_height
+                && s.bay_crown_height > s.bay_wall_height
+                && s.bay_crown_height - s.bay_wall_height <= s.bay_width / 2.0,
+            "scene: the bay must be at least as wide and high as the drift, with a rise <= half its width",
+        )?;
+        check(
+            s.bay_length > 0.0
+                && s.bay_transition > 0.0
+                && s.bay_x_start - s.bay_transition > s.x_min
+                && s.bay_x_start + s.bay_length + s.bay_transition < s.x_max,
+            "scene: the bay (with its transitions) must lie inside [x_min, x_max]",
+        )?;
+        check(
+            (0.0..=0.5).contains(&s.roughness) && (0.0..=0.2).contains(&s.floor_roughness),
+            "scene: roughness in [0, 0.5] m, floor_roughness in [0, 0.2] m",
+        )?;
+        check(
+            s.roughness_wavelength > 0.0,
+            "scene.roughness_wavelength must be positive",
+        )?;
+        check(
+            (0.02..=1.0).contains(&s.mesh_spacing),
+            "scene.mesh_spacing must be in [0.02, 1.0] m",
+        )?;
+        check(
+            s.pile.half_length > 0.0 && s.pile.half_width > 0.0 && s.pile.height > 0.0,
+            "scene.pile: half_length, half_width and height must be positive",
+        )?;
+
+        let l = &self.lhd;
+        check(l.boom_length > 0.0, "lhd.boom_length must be positive")?;
+        check(
+            l.boom_arm_width > 0.0 && l.boom_arm_thickness > 0.0 && l.bucket_width > 0.0,
+            "lhd: boom arm sizes and bucket width must be positive",
+        )?;
+        check(
+            l.bucket_profile.len() >= 3,
+            "lhd.bucket_profile needs at least 3 vertices",
+        )?;
+        check(
+            l.tooth_thickness > 0.0,
+            "lhd.tooth_thickness must be positive",
+        )?;
+        check_box(&l.front_frame, "lhd.front_frame")?;
+        check_box(&l.rear_frame, "lhd.rear_frame")?;
+        check(
+            l.q1_range[0] < l.q1_range[1] && l.q2_range[0] < l.q2_range[1],
+            "lhd: joint ranges must be [low, high] with low < high",
+        )?;
+
+        check(
+            !self.truck.parts.is_empty(),
+            "truck.parts must not be empty",
+        )?;
+        for p in &self.truck.parts {
+            check_box(
+                &BoxConfig {
+                    min: p.min,
+                    max: p.max,
+                },
+                &format!("truck part {}", p.name),
+            )?;
+        }
+
+        let d = &self.lidar;
+        check(
+            d.azimuth_fov_deg > 0.0
+                && d.azimuth_fov_deg <= 360.0
+                && d.elevation_fov_deg > 0.0
+                && d.elevation_fov_deg < 180.0,
+            "lidar: fields of view must be in (0, 360] and (0, 180) degrees",
+        )?;
+        check(
+            d.azimuth_resolution_deg > 0.0 && d.elevation_resolution_deg > 0.0,
+            "lidar: resolutions must be positive",
+        )?;
+        let n = (d.azimuth_fov_deg / d.azimuth_resolution_deg).round()
+            * (d.elevation_fov_deg / d.elevation_resolution_deg).round();
+        check(
+            (1.0..=4.0e6).contains(&n),
+            "lidar: between 1 and 4 million rays per scan",
+        )?;
+        check(d.rate_hz > 0.0, "lidar.rate_hz must be positive")?;
+        check(
+            d.min_range >= 0.0 && d.max_range > d.min_range,
+            "lidar: 0 <= min_range < max_range",
+        )?;
+        check(
+            d.range_noise >= 0.0,
+            "lidar.range_noise must not be negative",
+        )?;
+        check(
+            (0.0..=1.0).contains(&d.dropout),
+            "lidar.dropout is a probability in [0, 1]",
+        )?;
+        check(
+            d.dust_density >= 0.0 && d.dust_max_range >= 0.0,
+            "lidar: dust_density and dust_max_range must not be negative",
+        )?;
+
+        let i = &self.inclinometers;
+        check(
+            i.rate_hz > 0.0 && i.rate_hz <= 10_000.0,
+            "inclinometers.rate_hz in (0, 10000]",
+        )?;
+        for (name, c) in [
+            ("boom", &i.boom),
+            ("bucket", &i.bucket),
+            ("chassis_pitch", &i.chassis_pitch),
+            ("chassis_roll", &i.chassis_roll),
+        ] {
+            check(
+                c.noise_std >= 0.0
+                    && c.quantum >= 0.0
+                    && c.time_constant >= 0.0
+                    && c.bias.is_finite(),
+                &format!("inclinometers.{name}: noise_std, quantum, time_constant >= 0"),
+            )?;
+            check(
+                c.time_constant <= 10.0,
+                &format!("inclinometers.{name}.time_constant must be at most 10 s"),
+            )?;
+        }
+        Ok(())
+    }
+}

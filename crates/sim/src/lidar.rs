@@ -1,0 +1,292 @@
+//! The LiDAR: a grid of rays cast against the posed scene with parry's BVHs, in parallel, with
+//! range noise, dropouts and dust.
+//!
+//! Determinism: the rays of one scan are split into rows (one elevation each); every row draws
+//! from its own ChaCha8 generator seeded from (seed, scan key, row). The scan key is the scan's
+//! time stamp in microseconds, so a scan does not depend on which scans were generated before it
+//! nor on how rayon schedules the rows.
+
+use nalgebra::{Isometry3, Point3, Translation3, Vector3};
+use parry3d_f64::shape::TriMesh;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use rayon::prelude::*;
+
+use crate::config::LidarConfig;
+use crate::lhd::attitude;
+use crate::noise::hash;
+
+/// What a LiDAR return came from (the simulator's ground-truth label of each point).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Hit {
+    /// Drift walls, roof, floor or end faces.
+    Tunnel,
+    /// The ore pile.
+    Pile,
+    /// The truck.
+    Truck,
+    /// The LHD's front or rear frame.
+    Chassis,
+    /// The boom arms.
+    Boom,
+    /// The bucket (or its teeth).
+    Bucket,
+    /// A spurious return from airborne dust.
+    Dust,
+}
+
+/// Nearest intersection of a ray (`origin + t dir`, `t` in `[0, max_toi)`) with a triangle mesh,
+/// using the mesh's parry BVH with a slab test on precomputed inverse directions and a two-sided
+/// Moller-Trumbore triangle test (about twice as fast as parry's generic `cast_local_ray` in f64,
+/// with the same result).
+pub fn cast_ray_mesh(
+    mesh: &TriMesh,
+    origin: &Point3<f64>,
+    dir: &Vector3<f64>,
+    max_toi: f64,
+) -> Option<f64> {
+    let inv = Vector3::new(1.0 / dir.x, 1.0 / dir.y, 1.0 / dir.z);
+    let verts = mesh.vertices();
+    let idx = mesh.indices();
+    mesh.bvh()
+        .find_best(
+            max_toi,
+            |node, best| {
+                let (lo, hi) = (node.mins(), node.maxs());
+                let mut tmin = 0.0_f64;
+                let mut tmax = best;
+                for a in 0..3 {
+                    let t1 = (lo[a] - origin[a]) * inv[a];
+                    let t2 = (hi[a] - origin[a]) * inv[a];
+                    // NaN (0 * inf, origin on a slab of a zero-thickness box) keeps the interval.
+                    let (n, f) = if t1 <= t2 { (t1, t2) } else { (t2, t1) };
+                    if n > tmin {
+                        tmin = n;
+                    }
+                    if f < tmax {
+                        tmax = f;
+                    }
+                }
+                if tmin <= tmax { tmin } else { f64::MAX }
+            },
+            |prim, best| {
+                let t = idx[prim as usize];
+                let (a, b, c) = (
+                    verts[t[0] as usize],
+                    verts[t[1] as usize],
+                    verts[t[2] as usize],
+                );
+                let e1 = b - a;
+                let e2 = c - a;
+                let p = dir.cross(&e2);
+                let det = e1.dot(&p);
+                if det.abs() < 1e-300 {
+                    return None;
+                }
+                let inv_det = 1.0 / det;
+                let s = origin - a;
+                let u = s.dot(&p) * inv_det;
+                if !(0.0..=1.0).contains(&u) {
+                    return None;
+                }
+                let q = s.cross(&e1);
+                let v = dir.dot(&q) * inv_det;
+                if v < 0.0 || u + v > 1.0 {
+                    return None;
+                }
+                let toi = e2.dot(&q) * inv_det;
+                (toi >= 0.0 && toi < best).then_some(toi)
+            },
+        )
+        .map(|(_, toi)| toi)
+}
+
+/// One mesh at a pose, as seen by the rays.
+#[derive(Clone, Copy, Debug)]
+pub struct Target<'a> {
+    /// The mesh, in its body frame.
+    pub mesh: &'a TriMesh,
+    /// Body frame in the world.
+    pub pose: Isometry3<f64>,
+    /// Label of its returns.
+    pub hit: Hit,
+}
+
+/// One scan.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Frame {
+    /// Capture time, s of scenario time.
+    pub stamp: f64,
+    /// Points in the LiDAR frame `L`, m.
+    pub points: Vec<[f32; 3]>,
+    /// What each point hit (same order as `points`).
+    pub hits: Vec<Hit>,
+    /// Rays cast.
+    pub rays: usize,
+    /// Rays that returned nothing (no surface within range, dropout, or outside the range limits).
+    pub no_return: usize,
+}
+
+/// The LiDAR model: its mount and its ray pattern.
+#[derive(Clone, Debug)]
+pub struct Lidar {
+    config: LidarConfig,
+    /// `T_BL`.
+    mount: Isometry3<f64>,
+    /// Unit ray directions in `L`, row (elevation) major.
+    dirs: Vec<Vector3<f64>>,
+    n_az: usize,
+}
+
+impl Lidar {
+    /// Builds the ray pattern. The config must have been validated.
+    pub fn new(config: &LidarConfig) -> Self {
+        let n_az = (config.azimuth_fov_deg / config.azimuth_resolution_deg)
+            .round()
+            .max(1.0) as usize;
+        let n_el = (config.elevation_fov_deg / config.elevation_resolution_deg)
+            .round()
+            .max(1.0) as usize;
+        let mut dirs = Vec::with_capacity(n_az * n_el);
+        for j in 0..n_el {
+            let el = (-config.elevation_fov_deg / 2.0
+                + (j as f64 + 0.5) * config.elevation_resolution_deg)
+                .to_radians();
+            for i in 0..n_az {
+                let az = (-config.azimuth_fov_deg / 2.0
+                    + (i as f64 + 0.5) * config.azimuth_resolution_deg)
+                    .to_radians();
+                dirs.push(Vector3::new(
+                    el.cos() * az.cos(),
+                    el.cos() * az.sin(),
+                    el.sin(),
+                ));
+            }
+        }
+        let p = config.position;
+        let mount = Isometry3::from_parts(
+            Translation3::new(p[0], p[1], p[2]),
+            attitude(config.rpy[2], config.rpy[1], config.rpy[0]),
+        );
+        Self {
+            config: config.clone(),
+            mount,
+            dirs,
+            n_az,
+        }
+    }
+
+    /// `T_BL`.
+    pub fn mount(&self) -> Isometry3<f64> {
+        self.mount
+    }
+
+    /// The model's configuration.
+    pub fn config(&self) -> &LidarConfig {
+        &self.config
+    }
+
+    /// Number of rays per scan.
+    pub fn num_rays(&self) -> usize {
+        self.dirs.len()
+    }
+
+    /// Ray directions in `L` (row-major: elevation rows of azimuth samples).
+    pub fn directions(&self) -> &[Vector3<f64>] {
+        &self.dirs
+    }
+
+    /// Exact range of one ray (in `L`) against the targets, without any noise: the nearest hit
+    /// within `max_range` and its label.
+    pub fn cast_exact(
+        &self,
+        lidar_in_world: &Isometry3<f64>,
+        dir_l: &Vector3<f64>,
+        targets: &[Target<'_>],
+        local: &[Isometry3<f64>],
+    ) -> Option<(f64, Hit)> {
+        let origin = lidar_in_world.translation.vector;
+        let dir = lidar_in_world.rotation * dir_l;
+        let mut best = self.config.max_range;
+        let mut label = None;
+        for (t, inv) in targets.iter().zip(local) {
+            let o = Point3::from(inv.rotation * origin + inv.translation.vector);
+            if let Some(toi) = cast_ray_mesh(t.mesh, &o, &(inv.rotation * dir), best)
+                && toi < best
+            {
+                best = toi;
+                label = Some(t.hit);
+            }
+        }
+        label.map(|h| (best, h))
+    }
+
+    /// One scan of the targets from the LiDAR at `lidar_in_world` (`T_WL`), with the sensor's
+    /// noise drawn from `(seed, key)`.
+    pub fn scan(
+        &self,
+        lidar_in_world: &Isometry3<f64>,
+        targets: &[Target<'_>],
+        seed: u64,
+        key: i64,
+        stamp: f64,
+    ) -> Frame {
+        let c = &self.config;
+        let local: Vec<Isometry3<f64>> = targets.iter().map(|t| t.pose.inverse()).collect();
+        let rows: Vec<(Vec<[f32; 3]>, Vec<Hit>, usize)> = self
+            .dirs
+            .par_chunks(self.n_az)
+            .enumerate()
+            .map(|(row, dirs)| {
+                let mut rng = ChaCha8Rng::seed_from_u64(hash(&[seed, key as u64, row as u64]));
+                let mut pts = Vec::with_capacity(dirs.len());
+                let mut hits = Vec::with_capacity(dirs.len());
+                let mut none = 0;
+                for d in dirs {
+                    // Fixed number of draws per ray keeps rays independent of each other's outcome.
+                    let u_drop: f64 = rng.random();
+                    let u_dust: f64 = rng.random();
+                    let n: f64 = StandardNormal.sample(&mut rng);
+                    let surface = self.cast_exact(lidar_in_world, d, targets, &local);
+                    let reach = surface.map_or(c.max_range, |(r, _)| r);
+                    let mut ret = surface;
+                    if c.dust_density > 0.0 {
+                        // Distance to the first dust particle: exponential with rate dust_density.
+                        let dd = -(1.0 - u_dust).ln() / c.dust_density;
+                        if dd < reach.min(c.dust_max_range) {
+                            ret = Some((dd, Hit::Dust));
+                        }
+                    }
+                    match ret {
+                        Some((r, h)) if u_drop >= c.dropout => {
+                            let r = r + c.range_noise * n;
+                            if r >= c.min_range && r <= c.max_range {
+                                let p = d * r;
+                                pts.push([p.x as f32, p.y as f32, p.z as f32]);
+                                hits.push(h);
+                            } else {
+                                none += 1;
+                            }
+                        }
+                        _ => none += 1,
+                    }
+                }
+                (pts, hits, none)
+            })
+            .collect();
+        let mut frame = Frame {
+            stamp,
+            points: Vec::with_capacity(self.dirs.len()),
+            hits: Vec::with_capacity(self.dirs.len()),
+            rays: self.dirs.len(),
+            no_return: 0,
+        };
+        for (p, h, n) in rows {
+            frame.points.extend(p);
+            frame.hits.extend(h);
+            frame.no_return += n;
+        }
+        frame
+    }
+}
