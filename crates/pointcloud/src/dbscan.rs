@@ -14,12 +14,14 @@
 //! Memory is bounded by `O(n)` whatever the density: points are bucketed into cubic cells of
 //! side `eps` (so neighbours lie in the 27 surrounding cells), neighbour counts are accumulated
 //! pair by pair over each cell and its 13 "forward" neighbours, and core points are joined with
-//! a union-find. No neighbour list is ever stored (Open3D's DBSCAN stores all of them and runs out
+//! a union-find. Cells are sorted by a dense key (radix sort); the neighbour cells of a cell are
+//! found by pointers sweeping the sorted keys, 3 consecutive cells per column. No neighbour list
+//! of points is ever stored (Open3D's DBSCAN stores all of them and runs out
 //! of memory on dense clouds).
 
 use serde::Deserialize;
 
-use crate::keys::{self, CellsError, KeyMap};
+use crate::keys::{self, CellsError};
 use crate::{Point, dist2};
 
 /// Label of a noise point.
@@ -127,32 +129,44 @@ impl Clustering {
         self.work_bytes
     }
 
-    /// Builds a clustering from raw labels (any non-negative ids, `NOISE` for noise) and core
-    /// flags, ranking clusters by size. Used by the references and the baseline.
+    /// Builds a clustering from raw labels (cluster ids in `0..raw.len()`, negative for noise)
+    /// and core flags, ranking clusters by size (ties: lowest first index). Used by the fast
+    /// implementation, the reference and the baseline alike.
     pub fn from_raw(raw: &[i64], core: Vec<bool>) -> Clustering {
-        let mut ids: Vec<(i64, usize, usize)> = Vec::new(); // (raw id, size, first index)
-        let mut map = std::collections::HashMap::new();
-        for (i, &r) in raw.iter().enumerate() {
+        let n = raw.len();
+        // slot[r] = cluster number in first-seen order; first[k], size[k].
+        let mut slot = vec![u32::MAX; n];
+        let mut size: Vec<usize> = Vec::new();
+        for &r in raw {
             if r < 0 {
                 continue;
             }
-            let e = map.entry(r).or_insert_with(|| {
-                ids.push((r, 0, i));
-                ids.len() - 1
-            });
-            ids[*e].1 += 1;
+            let r = r as usize;
+            assert!(r < n, "raw cluster id {r} out of range");
+            if slot[r] == u32::MAX {
+                slot[r] = size.len() as u32;
+                size.push(0);
+            }
+            size[slot[r] as usize] += 1;
         }
-        let mut order: Vec<usize> = (0..ids.len()).collect();
-        order.sort_by_key(|&k| (std::cmp::Reverse(ids[k].1), ids[k].2));
-        let mut rank = vec![0i32; ids.len()];
+        // First-seen order is ascending first index, so a stable sort by size gives the ties.
+        let mut order: Vec<usize> = (0..size.len()).collect();
+        order.sort_by_key(|&k| std::cmp::Reverse(size[k]));
+        let mut rank = vec![0i32; size.len()];
         for (r, &k) in order.iter().enumerate() {
             rank[k] = r as i32;
         }
         let labels = raw
             .iter()
-            .map(|&r| if r < 0 { NOISE } else { rank[map[&r]] })
+            .map(|&r| {
+                if r < 0 {
+                    NOISE
+                } else {
+                    rank[slot[r as usize] as usize]
+                }
+            })
             .collect();
-        let sizes = order.iter().map(|&k| ids[k].1).collect();
+        let sizes = order.iter().map(|&k| size[k]).collect();
         Clustering {
             labels,
             sizes,
@@ -170,38 +184,6 @@ fn find(parent: &mut [u32], mut i: u32) -> u32 {
     }
     i
 }
-
-fn union(parent: &mut [u32], a: u32, b: u32) {
-    let (ra, rb) = (find(parent, a), find(parent, b));
-    if ra != rb {
-        // Lower index becomes the root: keeps the structure independent of visiting order.
-        let (lo, hi) = if ra < rb { (ra, rb) } else { (rb, ra) };
-        parent[hi as usize] = lo;
-    }
-}
-
-/// Forward neighbour offsets: the 13 of the 26 that are lexicographically positive.
-const FORWARD: [[i64; 3]; 13] = {
-    let mut out = [[0i64; 3]; 13];
-    let mut n = 0;
-    let mut dx = -1;
-    while dx <= 1 {
-        let mut dy = -1;
-        while dy <= 1 {
-            let mut dz = -1;
-            while dz <= 1 {
-                if dx > 0 || (dx == 0 && (dy > 0 || (dy == 0 && dz > 0))) {
-                    out[n] = [dx, dy, dz];
-                    n += 1;
-                }
-                dz += 1;
-            }
-            dy += 1;
-        }
-        dx += 1;
-    }
-    out
-};
 
 /// Runs exact DBSCAN.
 ///
@@ -239,77 +221,89 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
         }
     })?;
 
-    // Points sorted by cell.
-    let mut order: Vec<(u64, u32)> = grid
-        .rel
-        .iter()
-        .enumerate()
-        .map(|(i, c)| (keys::pack(*c), i as u32))
-        .collect();
-    order.sort_unstable();
-    let sp: Vec<Point> = order.iter().map(|&(_, i)| points[i as usize]).collect();
-    let mut start: Vec<u32> = Vec::new();
-    let mut coords: Vec<[u32; 3]> = Vec::new();
-    let mut map = KeyMap::with_capacity(n / 2 + 8);
-    for (s, &(k, i)) in order.iter().enumerate() {
-        if s == 0 || order[s - 1].0 != k {
-            map.get_or_insert(k);
-            start.push(s as u32);
-            coords.push(grid.rel[i as usize]);
-        }
-    }
-    let ncells = start.len();
-    start.push(n as u32);
-    let lookup = |c: [u32; 3], d: [i64; 3]| -> Option<usize> {
-        let mut q = [0u32; 3];
-        for k in 0..3 {
-            let v = c[k] as i64 + d[k];
-            if v < 0 || v >= grid.extent[k] {
-                return None;
-            }
-            q[k] = v as u32;
-        }
-        map.get(keys::pack(q)).map(|id| id as usize)
+    // Dense cell keys with one cell of padding on every side, so that the key of a neighbour
+    // cell is `key + delta` (a constant per offset) and never underflows.
+    let bits = |e: i64| 64 - ((e + 1) as u64).leading_zeros(); // holds 0..=e+1
+    let (by, bz) = (bits(grid.extent[1]), bits(grid.extent[2]));
+    let total_bits = bits(grid.extent[0]) + by + bz;
+    let key_of = |c: [u32; 3]| -> u64 {
+        ((c[0] as u64 + 1) << (by + bz)) | ((c[1] as u64 + 1) << bz) | (c[2] as u64 + 1)
     };
-    // Forward neighbour cells as compressed rows.
-    let mut fwd_start = Vec::with_capacity(ncells + 1);
-    let mut fwd: Vec<u32> = Vec::new();
-    for &c in &coords {
-        fwd_start.push(fwd.len() as u32);
-        for d in FORWARD {
-            if let Some(id) = lookup(c, d) {
-                fwd.push(id as u32);
-            }
+    let delta = |dx: i64, dy: i64, dz: i64| -> u64 { ((dx << (by + bz)) + (dy << bz) + dz) as u64 };
+    let keys_in: Vec<u64> = grid.rel.iter().map(|c| key_of(*c)).collect();
+    // Points sorted by cell (stable radix sort: within a cell, input order).
+    let order = keys::radix_order(&keys_in, total_bits);
+    let sp: Vec<Point> = order.iter().map(|&i| points[i as usize]).collect();
+    let mut start: Vec<u32> = Vec::new();
+    let mut cell_key: Vec<u64> = Vec::new();
+    for (s, &i) in order.iter().enumerate() {
+        let k = keys_in[i as usize];
+        if cell_key.last() != Some(&k) {
+            start.push(s as u32);
+            cell_key.push(k);
         }
     }
-    fwd_start.push(fwd.len() as u32);
-    let range = |c: usize| start[c] as usize..start[c + 1] as usize;
+    drop(keys_in);
+    let ncells = cell_key.len();
+    start.push(n as u32);
 
-    // Pass 1: neighbourhood sizes, each pair once (counting stops mattering at min_pts).
-    let min_pts = params.min_pts.min(u32::MAX as usize) as u32;
+    // For every cell and each of the 9 columns (dx, dy) around it, the points of the cells
+    // (x + dx, y + dy, z - 1 ..= z + 1): consecutive cells in key order, so one slice of `sp`.
+    // Found by 9 pointers sweeping forward once over the sorted cells (keys + delta are
+    // increasing): no hashing, no search.
+    let mut cols: Vec<[(u32, u32); 9]> = vec![[(0, 0); 9]; ncells];
+    for (o, col) in (0..9).map(|o| (o, [o as i64 / 3 - 1, o as i64 % 3 - 1])) {
+        let lo_d = delta(col[0], col[1], -1);
+        let hi_d = delta(col[0], col[1], 1);
+        let mut p = 0usize;
+        for c in 0..ncells {
+            let lo = cell_key[c].wrapping_add(lo_d);
+            let hi = cell_key[c].wrapping_add(hi_d);
+            while p < ncells && cell_key[p] < lo {
+                p += 1;
+            }
+            let mut e = p;
+            while e < ncells && cell_key[e] <= hi {
+                e += 1;
+            }
+            cols[c][o] = (start[p], start[e]);
+        }
+    }
+    let range = |c: usize| start[c] as usize..start[c + 1] as usize;
+    // The forward half of a cell's neighbourhood: the columns (0, 1), (1, -1), (1, 0), (1, 1)
+    // whole, and in its own column the cells after it.
+    let forward = |c: usize| {
+        let own = (start[c + 1], cols[c][4].1);
+        [own, cols[c][5], cols[c][6], cols[c][7], cols[c][8]]
+            .into_iter()
+            .map(|(a, b)| a as usize..b as usize)
+    };
+
+    // Pass 1: neighbourhood sizes, each pair once.
     let mut count = vec![1u32; n];
     for c in 0..ncells {
         let r = range(c);
+        // Branch-free: a mispredicted branch per pair cost more than the distance itself.
         for i in r.clone() {
             for j in i + 1..r.end {
-                if (count[i] < min_pts || count[j] < min_pts) && dist2(&sp[i], &sp[j]) <= eps2 {
-                    count[i] += 1;
-                    count[j] += 1;
-                }
+                let w = (dist2(&sp[i], &sp[j]) <= eps2) as u32;
+                count[i] += w;
+                count[j] += w;
             }
         }
-        for &nc in &fwd[fwd_start[c] as usize..fwd_start[c + 1] as usize] {
-            let r2 = range(nc as usize);
+        for r2 in forward(c) {
             for i in r.clone() {
+                let mut ci = 0;
                 for j in r2.clone() {
-                    if (count[i] < min_pts || count[j] < min_pts) && dist2(&sp[i], &sp[j]) <= eps2 {
-                        count[i] += 1;
-                        count[j] += 1;
-                    }
+                    let w = (dist2(&sp[i], &sp[j]) <= eps2) as u32;
+                    ci += w;
+                    count[j] += w;
                 }
+                count[i] += ci;
             }
         }
     }
+    let min_pts = params.min_pts.min(u32::MAX as usize) as u32;
     let core: Vec<bool> = count.iter().map(|&k| k >= min_pts).collect();
     drop(count);
 
@@ -321,15 +315,19 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
             if !core[i] {
                 continue;
             }
-            for j in i + 1..r.end {
-                if core[j] && dist2(&sp[i], &sp[j]) <= eps2 {
-                    union(&mut parent, i as u32, j as u32);
-                }
-            }
-            for &nc in &fwd[fwd_start[c] as usize..fwd_start[c + 1] as usize] {
-                for j in range(nc as usize) {
-                    if core[j] && dist2(&sp[i], &sp[j]) <= eps2 {
-                        union(&mut parent, i as u32, j as u32);
+            // Most core neighbours are already in i's set after a few unions: test the roots
+            // first (a well-predicted branch), the distance only for pairs that would join.
+            let mut ri = find(&mut parent, i as u32);
+            for r2 in std::iter::once(i + 1..r.end).chain(forward(c)) {
+                for j in r2 {
+                    if !core[j] {
+                        continue;
+                    }
+                    let rj = find(&mut parent, j as u32);
+                    if rj != ri && dist2(&sp[i], &sp[j]) <= eps2 {
+                        let lo = ri.min(rj);
+                        parent[ri.max(rj) as usize] = lo;
+                        ri = lo;
                     }
                 }
             }
@@ -338,56 +336,50 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
 
     // Pass 3: border points join their nearest core neighbour; raw label = root (sorted index).
     let mut raw = vec![-1i64; n];
-    for (c, &cc) in coords.iter().enumerate() {
+    for (c, col) in cols.iter().enumerate() {
         for i in range(c) {
             if core[i] {
-                raw[order[i].1 as usize] = find(&mut parent, i as u32) as i64;
+                raw[order[i] as usize] = find(&mut parent, i as u32) as i64;
                 continue;
             }
             let mut best: Option<(f64, u32, usize)> = None; // (d2, original index, sorted index)
-            for dx in -1..=1 {
-                for dy in -1..=1 {
-                    for dz in -1..=1 {
-                        let Some(nc) = lookup(cc, [dx, dy, dz]) else {
-                            continue;
-                        };
-                        for j in range(nc) {
-                            if !core[j] {
-                                continue;
-                            }
-                            let d = dist2(&sp[i], &sp[j]);
-                            if d <= eps2 {
-                                let cand = (d, order[j].1, j);
-                                if best.is_none_or(|b| (cand.0, cand.1) < (b.0, b.1)) {
-                                    best = Some(cand);
-                                }
-                            }
+            for &(a, b) in col {
+                for j in a as usize..b as usize {
+                    if !core[j] {
+                        continue;
+                    }
+                    let d = dist2(&sp[i], &sp[j]);
+                    if d <= eps2 {
+                        let cand = (d, order[j], j);
+                        if best.is_none_or(|b| (cand.0, cand.1) < (b.0, b.1)) {
+                            best = Some(cand);
                         }
                     }
                 }
             }
             if let Some((_, _, j)) = best {
-                raw[order[i].1 as usize] = find(&mut parent, j as u32) as i64;
+                raw[order[i] as usize] = find(&mut parent, j as u32) as i64;
             }
         }
     }
     let mut core_orig = vec![false; n];
-    for (s, &(_, i)) in order.iter().enumerate() {
+    for (s, &i) in order.iter().enumerate() {
         core_orig[i as usize] = core[s];
     }
-    let work_bytes = order.capacity() * 16
+    // Peak working set, counted generously (everything as if alive at once).
+    let work_bytes = n * 24 // absolute cells inside keys::cells
+        + grid.rel.capacity() * 12
+        + n * 8 // dense keys
+        + n * 32 // radix sort buffers
+        + order.capacity() * 4
         + sp.capacity() * 12
         + start.capacity() * 4
-        + coords.capacity() * 12
-        + map.heap_bytes()
-        + fwd_start.capacity() * 4
-        + fwd.capacity() * 4
-        + n * 4 // counts (freed before the parent array exists, counted anyway)
+        + cell_key.capacity() * 8
+        + cols.capacity() * 72
+        + n * 4 // counts
         + parent.capacity() * 4
         + core.capacity()
-        + raw.capacity() * 8
-        + grid.rel.capacity() * 12
-        + n * 24; // the absolute cells inside keys::cells
+        + raw.capacity() * 8;
     let mut out = Clustering::from_raw(&raw, core_orig);
     out.work_bytes = work_bytes;
     Ok(out)
@@ -396,14 +388,6 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn forward_offsets_are_half_of_the_neighbours() {
-        for d in FORWARD {
-            assert!(!FORWARD.contains(&[-d[0], -d[1], -d[2]]));
-        }
-        assert_eq!(FORWARD.len(), 13);
-    }
 
     #[test]
     fn eps_is_inclusive_and_border_points_join() {

@@ -1,5 +1,5 @@
-//! Integer grid cells packed into one `u64` key, and a small open-addressing map from keys to
-//! dense ids. Shared by the voxel grid and DBSCAN's neighbour grid.
+//! Integer grid cells of a cloud, dense `u64` keys and a stable radix sort over them. Shared by
+//! the voxel grid and DBSCAN's neighbour grid.
 
 use crate::Point;
 
@@ -7,7 +7,6 @@ use crate::Point;
 pub(crate) const AXIS_BITS: u32 = 21;
 /// Cells per axis a packed key can hold.
 pub(crate) const AXIS_CELLS: i64 = 1 << AXIS_BITS;
-const EMPTY: u64 = u64::MAX;
 
 /// `floor(p / cell)` per axis, or `None` when it is not a finite number that fits an `i64`
 /// with room to spare (far points with tiny cells).
@@ -15,14 +14,21 @@ const EMPTY: u64 = u64::MAX;
 pub(crate) fn cell_of(p: &Point, cell: f64) -> Option<[i64; 3]> {
     let mut out = [0i64; 3];
     for k in 0..3 {
-        let f = (p[k] as f64 / cell).floor();
-        // 2^62: leaves room for +-1 neighbour offsets and for max - min without overflow.
-        if f.is_nan() || f.abs() >= 4.6e18 {
-            return None;
-        }
-        out[k] = f as i64;
+        out[k] = floor_i64(p[k] as f64 / cell)?;
     }
     Some(out)
+}
+
+/// `floor(x)` as an `i64`, or `None` for NaN or beyond +-4.6e18 (room for neighbour offsets and
+/// differences without overflow). Inline truncation: `f64::floor` is a libm call on baseline
+/// x86-64 (no SSE4.1), which dominated the voxel grid's time.
+#[inline]
+pub(crate) fn floor_i64(x: f64) -> Option<i64> {
+    if x.is_nan() || x.abs() >= 4.6e18 {
+        return None;
+    }
+    let t = x as i64;
+    Some(if (t as f64) > x { t - 1 } else { t })
 }
 
 /// The cells of a cloud, relative to their minimum, ready to pack.
@@ -86,100 +92,57 @@ pub(crate) fn cells(points: &[Point], cell: f64) -> Result<Cells, CellsError> {
     Ok(Cells { rel, min, extent })
 }
 
-/// Packs relative cell indices (each `< 2^21`) into one key; keys sort x-major, then y, then z.
-#[inline]
-pub(crate) fn pack(c: [u32; 3]) -> u64 {
-    ((c[0] as u64) << (2 * AXIS_BITS)) | ((c[1] as u64) << AXIS_BITS) | c[2] as u64
+/// Bits needed to hold values `0..extent`.
+fn bits_for(extent: i64) -> u32 {
+    64 - ((extent.max(1) - 1) as u64).leading_zeros()
 }
 
-/// Open-addressing hash map from packed keys to dense ids `0..len`, in insertion order.
-#[derive(Debug)]
-pub(crate) struct KeyMap {
-    keys: Vec<u64>,
-    ids: Vec<u32>,
-    mask: usize,
-    len: usize,
+impl Cells {
+    /// A dense key for a relative cell: as few bits as the extents need, same order as [`pack`].
+    #[inline]
+    pub fn dense_key(&self, c: [u32; 3]) -> u64 {
+        let by = bits_for(self.extent[1]);
+        let bz = bits_for(self.extent[2]);
+        ((c[0] as u64) << (by + bz)) | ((c[1] as u64) << bz) | c[2] as u64
+    }
+
+    /// Total bits of [`Cells::dense_key`].
+    pub fn dense_bits(&self) -> u32 {
+        self.extent.iter().map(|&e| bits_for(e)).sum()
+    }
 }
 
-impl KeyMap {
-    /// A map that holds `expected` keys without growing.
-    pub fn with_capacity(expected: usize) -> Self {
-        let cap = (expected.max(8) * 2).next_power_of_two();
-        KeyMap {
-            keys: vec![EMPTY; cap],
-            ids: vec![0; cap],
-            mask: cap - 1,
-            len: 0,
+/// Stable LSD radix sort of `0..keys.len()` by `keys` (each `< 2^bits`), 11 bits per pass.
+pub(crate) fn radix_order(keys: &[u64], bits: u32) -> Vec<u32> {
+    const DIGIT: u32 = 11;
+    let n = keys.len();
+    let mut cur: Vec<(u64, u32)> = keys
+        .iter()
+        .enumerate()
+        .map(|(i, &k)| (k, i as u32))
+        .collect();
+    let mut tmp = vec![(0u64, 0u32); n];
+    let mut shift = 0;
+    while shift < bits {
+        let mut count = vec![0usize; 1 << DIGIT];
+        for &(k, _) in &cur {
+            count[((k >> shift) as usize) & ((1 << DIGIT) - 1)] += 1;
         }
-    }
-
-    #[inline]
-    fn slot(&self, key: u64) -> usize {
-        (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 20) as usize & self.mask
-    }
-
-    /// The id of `key`, inserting it with the next id when new. Returns `(id, inserted)`.
-    #[inline]
-    pub fn get_or_insert(&mut self, key: u64) -> (u32, bool) {
-        if 2 * (self.len + 1) > self.keys.len() {
-            self.grow();
+        let mut sum = 0;
+        for c in count.iter_mut() {
+            let v = *c;
+            *c = sum;
+            sum += v;
         }
-        let mut s = self.slot(key);
-        loop {
-            let k = self.keys[s];
-            if k == key {
-                return (self.ids[s], false);
-            }
-            if k == EMPTY {
-                self.keys[s] = key;
-                let id = self.len as u32;
-                self.ids[s] = id;
-                self.len += 1;
-                return (id, true);
-            }
-            s = (s + 1) & self.mask;
+        for &e in &cur {
+            let d = ((e.0 >> shift) as usize) & ((1 << DIGIT) - 1);
+            tmp[count[d]] = e;
+            count[d] += 1;
         }
+        std::mem::swap(&mut cur, &mut tmp);
+        shift += DIGIT;
     }
-
-    /// The id of `key`, if present.
-    #[inline]
-    pub fn get(&self, key: u64) -> Option<u32> {
-        let mut s = self.slot(key);
-        loop {
-            let k = self.keys[s];
-            if k == key {
-                return Some(self.ids[s]);
-            }
-            if k == EMPTY {
-                return None;
-            }
-            s = (s + 1) & self.mask;
-        }
-    }
-
-    fn grow(&mut self) {
-        let old_keys = std::mem::take(&mut self.keys);
-        let old_ids = std::mem::take(&mut self.ids);
-        let cap = old_keys.len() * 2;
-        self.keys = vec![EMPTY; cap];
-        self.ids = vec![0; cap];
-        self.mask = cap - 1;
-        for (k, id) in old_keys.into_iter().zip(old_ids) {
-            if k != EMPTY {
-                let mut s = self.slot(k);
-                while self.keys[s] != EMPTY {
-                    s = (s + 1) & self.mask;
-                }
-                self.keys[s] = k;
-                self.ids[s] = id;
-            }
-        }
-    }
-
-    /// Bytes held by the table.
-    pub fn heap_bytes(&self) -> usize {
-        self.keys.capacity() * 8 + self.ids.capacity() * 4
-    }
+    cur.into_iter().map(|(_, i)| i).collect()
 }
 
 #[cfg(test)]
@@ -187,16 +150,33 @@ mod tests {
     use super::*;
 
     #[test]
-    fn map_assigns_dense_ids_and_grows() {
-        let mut m = KeyMap::with_capacity(1);
-        for k in 0..1000u64 {
-            assert_eq!(m.get_or_insert(k * 7919), (k as u32, true));
+    fn floor_matches_std() {
+        for x in [
+            -2.5,
+            -2.0,
+            -1e-300,
+            -0.0,
+            0.0,
+            0.7,
+            3.0,
+            1e15 + 0.5,
+            -1e15 - 0.5,
+            4.5e18,
+            -4.5e18,
+        ] {
+            assert_eq!(floor_i64(x), Some(x.floor() as i64), "{x}");
         }
-        for k in 0..1000u64 {
-            assert_eq!(m.get_or_insert(k * 7919), (k as u32, false));
-            assert_eq!(m.get(k * 7919), Some(k as u32));
-        }
-        assert_eq!(m.get(3), None);
+        assert_eq!(floor_i64(f64::NAN), None);
+        assert_eq!(floor_i64(5e18), None);
+        assert_eq!(floor_i64(f64::NEG_INFINITY), None);
+    }
+
+    #[test]
+    fn radix_order_is_a_stable_sort() {
+        let keys = [5u64, 1, 5, 0, 4095, 1, 2048];
+        assert_eq!(radix_order(&keys, 12), vec![3, 1, 5, 0, 2, 6, 4]);
+        assert_eq!(radix_order(&[], 0), Vec::<u32>::new());
+        assert_eq!(radix_order(&[0, 0], 0), vec![0, 1]);
     }
 
     #[test]

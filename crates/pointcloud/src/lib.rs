@@ -23,7 +23,7 @@ pub mod voxel;
 
 pub use dbscan::{Clustering, DbscanError, DbscanParams, NOISE, dbscan};
 pub use filter::{RangeFiltered, range_filter, range_filter_xyz};
-pub use nearest::{ClosestPair, NearestIndex, closest_pair};
+pub use nearest::{ClosestPair, NearestIndex, Neighbour, closest_pair};
 pub use voxel::{VoxelError, VoxelGrid, voxel_grid};
 
 /// A point in metres (the LiDAR frame unless stated otherwise).

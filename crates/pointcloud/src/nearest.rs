@@ -1,63 +1,215 @@
-//! Nearest-neighbour search (the paper's Algorithm 2, step 3): a k-d tree over one segment, the
+//! Nearest-neighbour search (the paper's Algorithm 2, step 3): an index over one segment, the
 //! nearest neighbour of every point of the other, and the closest pair over *all* of them (the
 //! paper stops at the first point under the threshold; a detector must report the minimum).
 //!
-//! The tree is kiddo's `ImmutableKdTree`: its mutable `KdTree` panics when many points share a
-//! coordinate on a split axis, which voxel-grid output does.
-
-use kiddo::SquaredEuclidean;
-use kiddo::immutable::float::kdtree::ImmutableKdTree;
+//! The index is a dense uniform grid (compressed rows, cells ordered x, y, z so that a run of
+//! cells along z is one slice) searched shell by shell around the query: after the shell of
+//! Chebyshev radius `k - 1`, every unseen point is at least `(k - 1) h` away, so the search stops
+//! as soon as the best distance is within that bound or the query radius. For the closest pair the
+//! radius shrinks to the best distance so far, so most queries look at a handful of cells.
+//! (kiddo's `ImmutableKdTree`, used by [`crate::naive`], was about ten times slower here per query
+//! on voxel-grid output; its mutable `KdTree` panics when many points share a coordinate.)
 
 use crate::{Point, dist2};
 
-/// A k-d tree over a fixed set of points.
+/// A uniform-grid index over a fixed set of points. Non-finite points are ignored.
 #[derive(Debug, Clone)]
 pub struct NearestIndex {
-    tree: ImmutableKdTree<f64, u32, 3, 32>,
+    h: f64,
+    origin: [f64; 3],
+    dims: [i64; 3],
+    offsets: Vec<u32>,
     points: Vec<Point>,
+    ids: Vec<u32>,
+    len: usize,
 }
 
+/// Default cell size of the index (metres): a few voxel-grid points per cell on a surface.
+pub const DEFAULT_CELL: f64 = 0.25;
+
 impl NearestIndex {
-    /// Builds the tree (`O(n log n)`).
+    /// Builds the index with the default cell size (`O(n)`, counting sort).
     pub fn new(points: &[Point]) -> Self {
-        let p64: Vec<[f64; 3]> = points
-            .iter()
-            .map(|p| [p[0] as f64, p[1] as f64, p[2] as f64])
+        Self::with_cell(points, DEFAULT_CELL)
+    }
+
+    /// Builds the index with cells of about `cell` metres (enlarged when the bounding box would
+    /// need more than `8 n + 4096` cells, so memory stays `O(n)`).
+    pub fn with_cell(points: &[Point], cell: f64) -> Self {
+        let finite: Vec<u32> = (0..points.len() as u32)
+            .filter(|&i| points[i as usize].iter().all(|c| c.is_finite()))
             .collect();
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for &i in &finite {
+            let p = points[i as usize];
+            for k in 0..3 {
+                lo[k] = lo[k].min(p[k] as f64);
+                hi[k] = hi[k].max(p[k] as f64);
+            }
+        }
+        if finite.is_empty() {
+            return NearestIndex {
+                h: 1.0,
+                origin: [0.0; 3],
+                dims: [0; 3],
+                offsets: vec![0],
+                points: Vec::new(),
+                ids: Vec::new(),
+                len: 0,
+            };
+        }
+        let budget = (8 * finite.len() + 4096) as f64;
+        let mut h = if cell.is_finite() && cell > 0.0 {
+            cell
+        } else {
+            DEFAULT_CELL
+        };
+        let ncells = |h: f64| -> f64 {
+            (0..3)
+                .map(|k| ((hi[k] - lo[k]) / h).floor() + 1.0)
+                .product()
+        };
+        while ncells(h) > budget {
+            h *= (ncells(h) / budget).cbrt().max(1.01);
+        }
+        let dims = [0, 1, 2].map(|k| ((hi[k] - lo[k]) / h).floor() as i64 + 1);
+        let cell_of = |p: &Point| -> usize {
+            let c = [0, 1, 2].map(|k| (((p[k] as f64 - lo[k]) / h) as i64).clamp(0, dims[k] - 1));
+            ((c[0] * dims[1] + c[1]) * dims[2] + c[2]) as usize
+        };
+        let n_cells = (dims[0] * dims[1] * dims[2]) as usize;
+        let mut offsets = vec![0u32; n_cells + 1];
+        let cells: Vec<usize> = finite
+            .iter()
+            .map(|&i| cell_of(&points[i as usize]))
+            .collect();
+        for &c in &cells {
+            offsets[c + 1] += 1;
+        }
+        for c in 0..n_cells {
+            offsets[c + 1] += offsets[c];
+        }
+        let mut fill = offsets.clone();
+        let mut sorted = vec![[0f32; 3]; finite.len()];
+        let mut ids = vec![0u32; finite.len()];
+        for (&i, &c) in finite.iter().zip(&cells) {
+            let at = fill[c] as usize;
+            sorted[at] = points[i as usize];
+            ids[at] = i;
+            fill[c] += 1;
+        }
         NearestIndex {
-            tree: ImmutableKdTree::new_from_slice(&p64),
-            points: points.to_vec(),
+            h,
+            origin: lo,
+            dims,
+            offsets,
+            points: sorted,
+            ids,
+            len: points.len(),
         }
     }
 
-    /// Number of indexed points.
+    /// Number of points given to [`NearestIndex::new`] (finite or not).
     pub fn len(&self) -> usize {
-        self.points.len()
+        self.len
     }
 
-    /// True when the index holds no points.
+    /// True when the index holds no (finite) points.
     pub fn is_empty(&self) -> bool {
         self.points.is_empty()
     }
 
-    /// The nearest indexed point to `q`: `(index, distance)`, or `None` when empty.
+    /// The nearest indexed point to `q`, or `None` when the index is empty or `q` is not finite.
     #[inline]
-    pub fn nearest(&self, q: &Point) -> Option<(usize, f64)> {
-        if self.points.is_empty() {
-            return None;
-        }
-        let nn =
-            self.tree
-                .nearest_one::<SquaredEuclidean>(&[q[0] as f64, q[1] as f64, q[2] as f64]);
-        let i = nn.item as usize;
-        Some((i, dist2(q, &self.points[i]).sqrt()))
+    pub fn nearest(&self, q: &Point) -> Option<Neighbour> {
+        self.nearest_within(q, f64::INFINITY)
     }
 
-    /// Heap bytes, approximately (tree leaves and stems plus the point copy).
-    pub fn heap_bytes(&self) -> usize {
-        // leaves: 3 f64 + one u32 item per point; stems about one f64 per 32 points.
-        self.points.len() * (24 + 4 + 12) + self.points.len() / 4
+    /// The nearest indexed point within distance `r` (inclusive) of `q`, if any.
+    pub fn nearest_within(&self, q: &Point, r: f64) -> Option<Neighbour> {
+        if self.points.is_empty() || !q.iter().all(|c| c.is_finite()) || r.is_nan() || r < 0.0 {
+            return None;
+        }
+        let h = self.h;
+        let qc = [0, 1, 2]
+            .map(|k| (((q[k] as f64 - self.origin[k]) / h).floor()).clamp(-1e15, 1e15) as i64);
+        let outside = (0..3)
+            .map(|k| (-qc[k]).max(qc[k] - (self.dims[k] - 1)).max(0))
+            .max()
+            .unwrap_or(0);
+        let span = *self.dims.iter().max().unwrap_or(&0);
+        let mut best_d2 = if r.is_finite() { r * r } else { f64::INFINITY };
+        let mut best: Option<u32> = None;
+        let mut k = outside;
+        loop {
+            if k > outside + span {
+                break;
+            }
+            let reach = (k - 1).max(0) as f64 * h;
+            if k > 0 && (reach * reach >= best_d2 || (r.is_finite() && reach > r)) {
+                break;
+            }
+            let x0 = (qc[0] - k).max(0);
+            let x1 = (qc[0] + k).min(self.dims[0] - 1);
+            let y0 = (qc[1] - k).max(0);
+            let y1 = (qc[1] + k).min(self.dims[1] - 1);
+            let mut x = x0;
+            while x <= x1 {
+                let mut y = y0;
+                while y <= y1 {
+                    let rim = (x - qc[0]).abs() == k || (y - qc[1]).abs() == k;
+                    let column = (x * self.dims[1] + y) * self.dims[2];
+                    let mut scan = |z0: i64, z1: i64| {
+                        let z0 = z0.max(0);
+                        let z1 = z1.min(self.dims[2] - 1);
+                        if z0 > z1 {
+                            return;
+                        }
+                        let a = self.offsets[(column + z0) as usize] as usize;
+                        let b = self.offsets[(column + z1 + 1) as usize] as usize;
+                        for (j, p) in self.points[a..b].iter().enumerate() {
+                            let d2 = dist2(q, p);
+                            if d2 <= best_d2 && (d2 < best_d2 || best.is_none()) {
+                                best_d2 = d2;
+                                best = Some((a + j) as u32);
+                            }
+                        }
+                    };
+                    if rim {
+                        scan(qc[2] - k, qc[2] + k);
+                    } else {
+                        scan(qc[2] - k, qc[2] - k);
+                        scan(qc[2] + k, qc[2] + k);
+                    }
+                    y += 1;
+                }
+                x += 1;
+            }
+            k += 1;
+        }
+        best.map(|s| Neighbour {
+            index: self.ids[s as usize] as usize,
+            distance: best_d2.sqrt(),
+            point: self.points[s as usize],
+        })
     }
+
+    /// Heap bytes.
+    pub fn heap_bytes(&self) -> usize {
+        self.offsets.capacity() * 4 + self.points.capacity() * 12 + self.ids.capacity() * 4
+    }
+}
+
+/// A query's nearest neighbour.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Neighbour {
+    /// Index of the point in the input of the index.
+    pub index: usize,
+    /// Distance from the query (metres).
+    pub distance: f64,
+    /// The point.
+    pub point: Point,
 }
 
 /// The closest pair between two point sets.
@@ -80,22 +232,25 @@ pub struct ClosestPair {
 pub fn closest_pair_indexed(queries: &[Point], index: &NearestIndex) -> Option<ClosestPair> {
     let mut best: Option<ClosestPair> = None;
     for (qi, q) in queries.iter().enumerate() {
-        let (ti, d) = index.nearest(q)?;
-        if best.is_none_or(|b| d < b.distance) {
+        // Only a strictly closer target matters: search within the best distance so far.
+        let r = best.map_or(f64::INFINITY, |b| b.distance);
+        if let Some(n) = index.nearest_within(q, r)
+            && best.is_none_or(|b| n.distance < b.distance)
+        {
             best = Some(ClosestPair {
-                distance: d,
+                distance: n.distance,
                 query_index: qi,
-                target_index: ti,
+                target_index: n.index,
                 query: *q,
-                target: index.points[ti],
+                target: n.point,
             });
         }
     }
     best
 }
 
-/// The closest pair between `queries` (the bucket) and `targets` (the tunnel): a tree over the
-/// targets, the nearest target of every query.
+/// The closest pair between `queries` (the bucket) and `targets` (the tunnel): an index over the
+/// targets, the nearest target of every query (pruned by the best distance so far).
 ///
 /// # Example
 /// ```
@@ -115,7 +270,7 @@ pub fn closest_pair(queries: &[Point], targets: &[Point]) -> Option<ClosestPair>
 pub fn nearest_distances(queries: &[Point], index: &NearestIndex) -> Vec<f64> {
     queries
         .iter()
-        .map(|q| index.nearest(q).map_or(f64::INFINITY, |(_, d)| d))
+        .map(|q| index.nearest(q).map_or(f64::INFINITY, |n| n.distance))
         .collect()
 }
 
@@ -130,9 +285,15 @@ mod tests {
             .map(|i| [0.05, (i % 70) as f32 * 0.1, (i / 70) as f32 * 0.1])
             .collect();
         let idx = NearestIndex::new(&pts);
-        let (i, d) = idx.nearest(&[0.0, 0.31, 0.42]).unwrap();
-        assert_eq!(pts[i], [0.05, 0.3, 0.4]);
-        assert!((d - dist2(&[0.0, 0.31, 0.42], &pts[i]).sqrt()).abs() < 1e-15);
+        let n = idx.nearest(&[0.0, 0.31, 0.42]).unwrap();
+        assert_eq!(pts[n.index], [0.05, 0.3, 0.4]);
+        assert_eq!(n.point, pts[n.index]);
+        assert!((n.distance - dist2(&[0.0, 0.31, 0.42], &pts[n.index]).sqrt()).abs() < 1e-15);
+        // Far outside the grid, and within a radius.
+        let far = idx.nearest(&[-100.0, 3.0, 2.0]).unwrap();
+        assert_eq!(pts[far.index], [0.05, 3.0, 2.0]);
+        assert!(idx.nearest_within(&[-100.0, 3.0, 2.0], 99.0).is_none());
+        assert!(idx.nearest_within(&[-1.0, 3.0, 2.0], 1.06).is_some());
     }
 
     #[test]

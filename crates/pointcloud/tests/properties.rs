@@ -3,7 +3,8 @@
 //! grid-aligned points, and on empty and single-point clouds.
 
 use lhd_pointcloud::{
-    DbscanParams, NOISE, Point, closest_pair, dbscan, dist2, naive, reference, voxel_grid,
+    DbscanParams, NOISE, NearestIndex, Point, closest_pair, dbscan, dist2, naive, reference,
+    voxel_grid,
 };
 use proptest::prelude::*;
 
@@ -111,6 +112,26 @@ proptest! {
             }
         }
         prop_assert_eq!(fast.sizes().iter().sum::<usize>() + fast.noise(), pts.len());
+    }
+
+    #[test]
+    fn nearest_within_matches_brute_force(
+        pts in cloud(),
+        q in prop::array::uniform3(-3.0f32..3.0),
+        r in prop_oneof![Just(f64::INFINITY), 0.0f64..2.0],
+        cell in prop_oneof![Just(0.25), 0.01f64..1.0],
+    ) {
+        let idx = NearestIndex::with_cell(&pts, cell);
+        let want = pts.iter().map(|p| dist2(&q, p).sqrt()).filter(|&d| d <= r).fold(None, |m: Option<f64>, d| Some(m.map_or(d, |m| m.min(d))));
+        let got = idx.nearest_within(&q, r);
+        match (got, want) {
+            (None, None) => {}
+            (Some(n), Some(d)) => {
+                prop_assert!((n.distance - d).abs() <= 1e-12, "{} vs {}", n.distance, d);
+                prop_assert_eq!(n.point, pts[n.index]);
+            }
+            (g, w) => prop_assert!(false, "index {:?} vs brute force {:?}", g, w),
+        }
     }
 
     #[test]
