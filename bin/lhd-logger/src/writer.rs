@@ -71,6 +71,10 @@ pub struct Writer {
     log: LogWriter,
     started: Instant,
     last_flush: Instant,
+    /// Channels of the events appended to the current file but not yet handed to the OS.
+    pending: std::collections::VecDeque<String>,
+    /// Events of the current file handed to the OS.
+    committed: u64,
     out: Written,
 }
 
@@ -92,12 +96,28 @@ impl Writer {
             log,
             started: now,
             last_flush: now,
+            pending: Default::default(),
+            committed: 0,
         })
     }
 
     /// The first file's path.
     pub fn first_path(&self) -> &Path {
         &self.path
+    }
+
+    /// Counts the events the file writer has handed to the OS (they are in the file).
+    fn commit(&mut self) {
+        let flushed = self.log.events_flushed();
+        while self.committed < flushed {
+            let Some(ch) = self.pending.pop_front() else {
+                break;
+            };
+            self.committed += 1;
+            self.out.events += 1;
+            *self.out.per_channel.entry(ch).or_default() += 1;
+            self.shared.written.fetch_add(1, Ordering::Relaxed);
+        }
     }
 
     fn flush(&mut self) -> Result<()> {
@@ -107,13 +127,14 @@ impl Writer {
             self.log.flush()
         };
         self.last_flush = Instant::now();
+        self.commit();
         r.with_context(|| format!("cannot write {}", self.path.display()))
     }
 
     fn rotate(&mut self, utime: i64) -> Result<()> {
-        self.log
-            .sync()
-            .with_context(|| format!("cannot write {}", self.path.display()))?;
+        let r = self.log.sync();
+        self.commit();
+        r.with_context(|| format!("cannot write {}", self.path.display()))?;
         let (path, log) = self.names.open_next(utime, false)?;
         tracing::info!("rotating: {} -> {}", self.path.display(), path.display());
         self.log = log; // the old writer is flushed already; dropping it closes the file
@@ -121,6 +142,7 @@ impl Writer {
         self.out.files.push(path);
         self.shared.files.fetch_add(1, Ordering::Relaxed);
         self.started = Instant::now();
+        self.committed = 0;
         Ok(())
     }
 
@@ -132,13 +154,13 @@ impl Writer {
         if (by_size || by_time) && !self.log.is_empty() {
             self.rotate(m.recv_utime)?;
         }
-        self.log
-            .write(m.recv_utime, &m.channel, &m.data)
-            .with_context(|| format!("cannot write {}", self.path.display()))?;
-        self.out.events += 1;
-        *self.out.per_channel.entry(m.channel.clone()).or_default() += 1;
-        self.shared.written.fetch_add(1, Ordering::Relaxed);
-        Ok(())
+        let r = self.log.write(m.recv_utime, &m.channel, &m.data);
+        if r.is_ok() {
+            self.pending.push_back(m.channel.clone());
+        }
+        self.commit();
+        r.map(|_| ())
+            .with_context(|| format!("cannot write {}", self.path.display()))
     }
 
     fn step(&mut self, rx: &Receiver<Msg>) -> Result<bool> {
@@ -169,17 +191,13 @@ impl Writer {
     pub fn run(mut self, rx: Receiver<Msg>) -> Written {
         let r = (|| -> Result<()> {
             while self.step(&rx)? {}
-            self.log
-                .sync()
-                .with_context(|| format!("cannot write {}", self.path.display()))
+            let r = self.log.sync();
+            self.commit();
+            r.with_context(|| format!("cannot write {}", self.path.display()))
         })();
         if let Err(e) = r {
             self.shared.failed.store(true, Ordering::SeqCst);
-            let valid = self.log.valid_len();
-            let msg = format!(
-                "{e:#}; {} keeps its {valid} bytes of complete events (a valid log)",
-                self.path.display()
-            );
+            let msg = format!("{e:#} ({} stays a valid log)", self.path.display());
             tracing::error!("{msg}");
             self.out.error = Some(msg);
         }

@@ -64,11 +64,12 @@ impl Event {
     }
 }
 
-/// Errors of reading or writing a log.
+/// Errors of reading or writing a log. The I/O cause is the error's `source()` (print the chain,
+/// e.g. with anyhow's `{:#}`, to see it).
 #[derive(Debug, thiserror::Error)]
 pub enum LogError {
     /// The log file could not be opened.
-    #[error("cannot open log {path}: {source}")]
+    #[error("cannot open log {path}")]
     Open {
         /// The file.
         path: std::path::PathBuf,
@@ -82,7 +83,7 @@ pub enum LogError {
         path: std::path::PathBuf,
     },
     /// Reading failed (not a damaged file, which the reader skips, but an I/O error).
-    #[error("reading the log at byte {offset}: {source}")]
+    #[error("reading the log at byte {offset}")]
     Read {
         /// Byte offset where the read was attempted.
         offset: u64,
@@ -91,7 +92,7 @@ pub enum LogError {
     },
     /// Writing failed (disk full, file removed, ...). `valid_len` bytes of complete events were
     /// written before; for files made by [`LogWriter::create`] the file was cut back to them.
-    #[error("writing the log failed after {valid_len} bytes of complete events: {source}")]
+    #[error("writing the log failed after {valid_len} bytes of complete events")]
     Write {
         /// Bytes of complete events in the file.
         valid_len: u64,

@@ -329,6 +329,7 @@ fn disk_full_reports_the_valid_length_and_refuses_more() {
     .with_buffer_size(0);
     w.write_event(&events[0]).unwrap();
     w.write_event(&events[1]).unwrap();
+    assert_eq!(w.events_flushed(), 2);
     match w.write_event(&events[2]) {
         Err(LogError::Write {
             valid_len,
@@ -341,6 +342,7 @@ fn disk_full_reports_the_valid_length_and_refuses_more() {
         other => panic!("expected a write error, got {other:?}"),
     }
     assert!(w.has_failed());
+    assert_eq!(w.events_written(), 2, "the failed event is not counted");
     assert!(matches!(w.write_event(&events[3]), Err(LogError::Failed)));
 }
 
@@ -351,7 +353,10 @@ fn disk_full_on_dev_full_is_a_clear_error() {
     w.write(1, "A", b"x").unwrap();
     let err = w.flush().unwrap_err();
     assert!(matches!(err, LogError::Write { valid_len: 0, .. }), "{err}");
-    assert!(err.to_string().contains("No space left"), "{err}");
+    let cause = std::error::Error::source(&err)
+        .map(ToString::to_string)
+        .unwrap_or_default();
+    assert!(cause.contains("No space left"), "{err}: {cause}");
 }
 
 /// Where a damage goes, in the original (undamaged) log's byte offsets.

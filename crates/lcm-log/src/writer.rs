@@ -25,6 +25,8 @@ pub struct LogWriter<W: Write = File> {
     next_event_number: i64,
     valid_len: u64,
     events: u64,
+    /// Events in the buffer (not yet handed to the writer).
+    buffered_events: u64,
     truncate: Option<TruncateFn<W>>,
     failed: bool,
 }
@@ -89,6 +91,7 @@ impl<W: Write> LogWriter<W> {
             next_event_number: 0,
             valid_len: 0,
             events: 0,
+            buffered_events: 0,
             truncate: None,
             failed: false,
         }
@@ -153,6 +156,7 @@ impl<W: Write> LogWriter<W> {
         self.buf.extend_from_slice(data);
         self.next_event_number = number.wrapping_add(1);
         self.events += 1;
+        self.buffered_events += 1;
         if self.buf.len() >= self.buf_limit {
             self.write_buf()?;
         }
@@ -174,6 +178,7 @@ impl<W: Write> LogWriter<W> {
             Ok(()) => {
                 self.valid_len += self.buf.len() as u64;
                 self.buf.clear();
+                self.buffered_events = 0;
                 Ok(())
             }
             Err(source) => Err(self.fail(source)),
@@ -183,6 +188,8 @@ impl<W: Write> LogWriter<W> {
     fn fail(&mut self, source: io::Error) -> LogError {
         self.failed = true;
         self.buf.clear();
+        self.events -= self.buffered_events;
+        self.buffered_events = 0;
         let truncated = match (&mut self.inner, self.truncate) {
             (Some(inner), Some(t)) => t(inner, self.valid_len).is_ok(),
             _ => false,
@@ -210,9 +217,14 @@ impl<W: Write> LogWriter<W> {
         self.next_event_number
     }
 
-    /// Events appended so far.
+    /// Events appended so far (after a write error: the events in the valid part of the file).
     pub fn events_written(&self) -> u64 {
         self.events
+    }
+
+    /// Events handed to the underlying writer (the rest are buffered).
+    pub fn events_flushed(&self) -> u64 {
+        self.events - self.buffered_events
     }
 
     /// Bytes of the log so far, buffered events included (for size-based rotation).

@@ -11,28 +11,47 @@ use std::time::{Duration, Instant};
 use lcm::Lcm;
 use lcm_log::{Event, LogReader, LogWriter};
 
-/// A child process killed (if still running) when dropped.
+/// A child process killed (if still running) when dropped. Its stdout and stderr go to files
+/// (a pipe nobody reads could fill up and block it).
 pub struct Proc {
     pub child: Option<Child>,
     pub name: String,
+    out: tempfile::NamedTempFile,
+    err: tempfile::NamedTempFile,
 }
 
 impl Proc {
     pub fn spawn(cmd: &mut Command, name: &str) -> Proc {
+        let out = tempfile::NamedTempFile::new().expect("stdout file");
+        let err = tempfile::NamedTempFile::new().expect("stderr file");
         let child = cmd
             .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
+            .stdout(out.reopen().expect("stdout file"))
+            .stderr(err.reopen().expect("stderr file"))
             .spawn()
             .unwrap_or_else(|e| panic!("cannot start {name}: {e}"));
         Proc {
             child: Some(child),
             name: name.to_owned(),
+            out,
+            err,
         }
     }
 
     pub fn pid(&self) -> u32 {
         self.child.as_ref().expect("running").id()
+    }
+
+    /// Whether it is still running.
+    pub fn running(&mut self) -> bool {
+        self.child
+            .as_mut()
+            .is_some_and(|c| c.try_wait().ok().flatten().is_none())
+    }
+
+    /// What it wrote to stderr so far.
+    pub fn stderr_so_far(&self) -> String {
+        std::fs::read_to_string(self.err.path()).unwrap_or_default()
     }
 
     /// Sends a signal by name (`INT`, `TERM`) with kill(1).
@@ -45,21 +64,29 @@ impl Proc {
         assert!(st.success(), "kill -{sig} {} failed", self.pid());
     }
 
+    fn output(&self, status: ExitStatus) -> Output {
+        Output {
+            status,
+            stdout: std::fs::read(self.out.path()).unwrap_or_default(),
+            stderr: std::fs::read(self.err.path()).unwrap_or_default(),
+        }
+    }
+
     /// Waits for the process to exit (at most `limit`), returning its output.
     pub fn wait(mut self, limit: Duration) -> Output {
         let mut child = self.child.take().expect("running");
         let start = Instant::now();
         loop {
-            if child.try_wait().expect("try_wait").is_some() {
-                return child.wait_with_output().expect("output");
+            if let Some(st) = child.try_wait().expect("try_wait") {
+                return self.output(st);
             }
             if start.elapsed() > limit {
                 let _ = child.kill();
-                let out = child.wait_with_output().expect("output");
+                let st = child.wait().expect("wait");
                 panic!(
                     "{} did not exit within {limit:?}; stderr:\n{}",
                     self.name,
-                    String::from_utf8_lossy(&out.stderr)
+                    stderr(&self.output(st))
                 );
             }
             std::thread::sleep(Duration::from_millis(20));
@@ -267,21 +294,52 @@ pub fn start_lcm_logger(url: &str, file: &Path) -> Proc {
     }
 }
 
-/// Starts our `lhd-logger` and returns once it is subscribed (its first heartbeat arrived).
-pub fn start_lhd_logger(url: &str, args: &[&str]) -> Proc {
+/// `lhd-logger --lcm-url URL ARGS...`.
+pub fn lhd_logger_cmd(url: &str, args: &[&str]) -> Command {
+    let mut c = Command::new(lhd_system_tests::bin("lhd-logger"));
+    c.arg("--lcm-url").arg(url).args(args);
+    c
+}
+
+/// Starts `cmd` (an `lhd-logger`, possibly wrapped) and returns once it is subscribed (its first
+/// heartbeat arrived).
+pub fn start_ready(url: &str, cmd: &mut Command) -> Proc {
     let hb = Collector::start(url, "HEARTBEAT_LOGGER");
-    let p = Proc::spawn(
-        Command::new(lhd_system_tests::bin("lhd-logger"))
-            .arg("--lcm-url")
-            .arg(url)
-            .args(args),
-        "lhd-logger",
-    );
-    assert!(
-        hb.wait_for(1, Duration::from_secs(20)),
-        "lhd-logger sent no heartbeat"
-    );
+    let mut p = Proc::spawn(cmd, "lhd-logger");
+    let start = Instant::now();
+    while hb.count() == 0 {
+        if !p.running() {
+            panic!("lhd-logger exited early: {}", p.stderr_so_far());
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "lhd-logger sent no heartbeat"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
     p
+}
+
+/// Starts our `lhd-logger` and returns once it is subscribed.
+pub fn start_lhd_logger(url: &str, args: &[&str]) -> Proc {
+    start_ready(url, &mut lhd_logger_cmd(url, args))
+}
+
+/// Decodes the heartbeats received so far.
+pub fn heartbeats(c: &Collector) -> Vec<lhd_msgs::Heartbeat> {
+    use lcm_codec::Message;
+    c.snapshot()
+        .iter()
+        .filter_map(|g| lhd_msgs::Heartbeat::decode(&g.data).ok())
+        .collect()
+}
+
+/// A heartbeat counter's value.
+pub fn counter(hb: &lhd_msgs::Heartbeat, name: &str) -> Option<i64> {
+    hb.counter_names
+        .iter()
+        .position(|n| n == name)
+        .map(|i| hb.counter_values[i])
 }
 
 /// A temporary folder for one test.
