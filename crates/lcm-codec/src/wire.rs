@@ -29,8 +29,13 @@ pub trait Primitive: Copy + Default + sealed::Sealed {
     fn get_vec(bytes: &[u8]) -> Vec<Self>;
 }
 
+/// Block size (elements) of the bulk conversions: small enough for the buffer to stay in L1.
+const BLOCK: usize = 1024;
+
 macro_rules! impl_primitive {
-    ($t:ty, $n:literal) => {
+    // `$bits`: the unsigned integer of the same size; `$wide`: whether to pack several values
+    // into one u128 (for 2-, 4- and 8-byte types).
+    ($t:ty, $n:literal, $bits:ty, $wide:tt) => {
         impl sealed::Sealed for $t {}
         impl Primitive for $t {
             const SIZE: usize = $n;
@@ -40,18 +45,12 @@ macro_rules! impl_primitive {
             }
             #[inline]
             fn put_slice(values: &[Self], out: &mut Vec<u8>) {
-                let start = out.len();
-                out.resize(start + values.len() * $n, 0);
-                let (chunks, _) = out[start..].as_chunks_mut::<$n>();
-                for (c, v) in chunks.iter_mut().zip(values) {
-                    *c = v.to_be_bytes();
-                }
+                out.reserve(values.len() * $n);
+                impl_primitive!(@put $wide, $t, $n, $bits, values, out);
             }
             #[inline]
             fn get(bytes: &[u8]) -> Self {
-                bytes
-                    .first_chunk::<$n>()
-                    .map_or(<$t>::default(), |c| <$t>::from_be_bytes(*c))
+                bytes.first_chunk::<$n>().map_or(<$t>::default(), |c| <$t>::from_be_bytes(*c))
             }
             #[inline]
             fn get_slice(bytes: &[u8], dst: &mut [Self]) {
@@ -67,15 +66,45 @@ macro_rules! impl_primitive {
             }
         }
     };
+    // Convert a block into an L1-resident buffer, then append it: the output is written once
+    // (no zero-fill). Packing 16 / N values into a u128 and swapping that makes LLVM emit
+    // scalar 64-bit byte swaps, which beat its SSE2 shuffle sequence for `to_be_bytes`.
+    (@put wide, $t:ty, $n:literal, $bits:ty, $values:ident, $out:ident) => {
+        const K: usize = 16 / $n;
+        let mut buf = [[0u8; 16]; BLOCK / K];
+        for block in $values.chunks(BLOCK) {
+            let (groups, rest) = block.as_chunks::<K>();
+            for (c, g) in buf.iter_mut().zip(groups) {
+                let mut w: u128 = 0;
+                for v in g {
+                    w = (w << ($n * 8)) | u128::from(<$bits>::from_ne_bytes(v.to_ne_bytes()));
+                }
+                *c = w.to_be_bytes();
+            }
+            $out.extend_from_slice(buf[..groups.len()].as_flattened());
+            for v in rest {
+                $out.extend_from_slice(&v.to_be_bytes());
+            }
+        }
+    };
+    (@put narrow, $t:ty, $n:literal, $bits:ty, $values:ident, $out:ident) => {
+        let mut buf = [[0u8; $n]; BLOCK];
+        for block in $values.chunks(BLOCK) {
+            for (c, v) in buf.iter_mut().zip(block) {
+                *c = v.to_be_bytes();
+            }
+            $out.extend_from_slice(buf[..block.len()].as_flattened());
+        }
+    };
 }
 
-impl_primitive!(i8, 1);
-impl_primitive!(i16, 2);
-impl_primitive!(i32, 4);
-impl_primitive!(i64, 8);
-impl_primitive!(u8, 1);
-impl_primitive!(f32, 4);
-impl_primitive!(f64, 8);
+impl_primitive!(i8, 1, u8, narrow);
+impl_primitive!(i16, 2, u16, wide);
+impl_primitive!(i32, 4, u32, wide);
+impl_primitive!(i64, 8, u64, wide);
+impl_primitive!(u8, 1, u8, narrow);
+impl_primitive!(f32, 4, u32, wide);
+impl_primitive!(f64, 8, u64, wide);
 
 impl sealed::Sealed for bool {}
 /// `boolean` is one byte, 0 or 1. Like LCM's Java and Python code, any non-zero byte decodes as
