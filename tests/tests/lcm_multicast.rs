@@ -269,3 +269,42 @@ fn lcm_example_rejects_bad_input_without_touching_the_network() {
         assert!(err.contains("lcm-example: "), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn lcm_example_stops_cleanly_on_sigint_with_a_summary() {
+    let exe = lhd_system_tests::bin("lcm-example");
+    let url = udpm::test_url();
+    let listener = Program::spawn(Command::new(&exe).args(["--lcm-url", &url, "listen"]));
+    listener.wait_for_line("listening", Duration::from_secs(30));
+    let publisher = Program::spawn(Command::new(&exe).args(["--lcm-url", &url]).args([
+        "publish",
+        "--channel",
+        "TICK",
+        "--rate",
+        "20",
+        "--size",
+        "64",
+    ]));
+    // The listener prints one line per message: wait for three, then interrupt both.
+    for _ in 0..3 {
+        listener.wait_for_line("TICK ", Duration::from_secs(30));
+    }
+    for p in [&publisher, &listener] {
+        let ok = Command::new("kill")
+            .args(["-INT", &p.child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(ok.success());
+    }
+    let (status, out) = publisher.finish(Duration::from_secs(30));
+    assert!(status.success(), "publisher: {status:?} {out:?}");
+    assert!(
+        out.last().is_some_and(|l| l.starts_with("published ")),
+        "{out:?}"
+    );
+    let (status, out) = listener.finish(Duration::from_secs(30));
+    assert!(status.success(), "listener: {status:?} {out:?}");
+    let summary = out.last().expect("a summary line");
+    assert!(summary.starts_with("summary TICK: received "), "{summary}");
+    assert!(summary.ends_with(" missed 0 corrupt 0"), "{summary}");
+}

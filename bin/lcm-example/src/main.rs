@@ -11,6 +11,8 @@
 use std::collections::BTreeMap;
 use std::collections::VecDeque;
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
@@ -21,7 +23,8 @@ use lcm::Lcm;
 #[command(version, about = "Publish/subscribe example over LCM")]
 struct Cli {
     /// LCM URL, e.g. udpm://239.255.76.67:7667?ttl=0&recv_buf_size=4194304 (default:
-    /// $LCM_DEFAULT_URL, else LCM's default).
+    /// $LCM_DEFAULT_URL, else LCM's default). A listener of messages over about 100 kB needs
+    /// `recv_buf_size=4194304`, or the kernel drops them.
     #[arg(long, global = true)]
     lcm_url: Option<String>,
     #[command(subcommand)]
@@ -91,10 +94,14 @@ fn run(cli: Cli) -> Result<()> {
             idle_timeout(args)?;
         }
     }
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
+        .context("installing the Ctrl-C handler")?;
     let lcm = Lcm::new(cli.lcm_url.as_deref()).context("creating the LCM instance")?;
     match cli.command {
-        Command::Publish(args) => publish(&lcm, &args),
-        Command::Listen(args) => listen(&lcm, &args),
+        Command::Publish(args) => publish(&lcm, &args, &stop),
+        Command::Listen(args) => listen(&lcm, &args, &stop),
     }
 }
 
@@ -148,7 +155,7 @@ fn idle_timeout(args: &ListenArgs) -> Result<Option<Duration>> {
         .transpose()
 }
 
-fn publish(lcm: &Lcm, args: &PublishArgs) -> Result<()> {
+fn publish(lcm: &Lcm, args: &PublishArgs, stop: &AtomicBool) -> Result<()> {
     validate_publish(args)?;
     let period = Duration::from_secs_f64(1.0 / args.rate);
     println!(
@@ -161,10 +168,17 @@ fn publish(lcm: &Lcm, args: &PublishArgs) -> Result<()> {
     );
     let start = Instant::now();
     let mut seq: u64 = 0;
-    while args.count.is_none_or(|n| seq < n) {
+    while args.count.is_none_or(|n| seq < n) && !stop.load(Ordering::Relaxed) {
         let due = start + period.mul_f64(seq as f64);
-        if let Some(wait) = due.checked_duration_since(Instant::now()) {
-            std::thread::sleep(wait);
+        // Sleep in short steps so Ctrl-C is seen at low rates too.
+        while let Some(wait) = due.checked_duration_since(Instant::now()) {
+            if stop.load(Ordering::Relaxed) {
+                break;
+            }
+            std::thread::sleep(wait.min(Duration::from_millis(100)));
+        }
+        if stop.load(Ordering::Relaxed) {
+            break;
         }
         let data = payload(seq as u32, args.size);
         lcm.publish(&args.channel, &data)
@@ -225,7 +239,7 @@ impl ChannelStats {
     }
 }
 
-fn listen(lcm: &Lcm, args: &ListenArgs) -> Result<()> {
+fn listen(lcm: &Lcm, args: &ListenArgs, stop: &AtomicBool) -> Result<()> {
     use std::cell::RefCell;
     use std::rc::Rc;
 
@@ -253,7 +267,7 @@ fn listen(lcm: &Lcm, args: &ListenArgs) -> Result<()> {
 
     let idle = idle_timeout(args)?;
     let mut last_message = Instant::now();
-    while args.count.is_none_or(|n| total.get() < n) {
+    while args.count.is_none_or(|n| total.get() < n) && !stop.load(Ordering::Relaxed) {
         if lcm.handle_timeout(Duration::from_millis(200))? {
             last_message = Instant::now();
         } else if let Some(idle) = idle

@@ -79,6 +79,9 @@ pub enum Error {
         /// The allowed range.
         reason: &'static str,
     },
+    /// A signal (e.g. Ctrl-C) interrupted `handle` while it waited; nothing was dispatched.
+    #[error("interrupted by a signal while waiting for messages")]
+    Interrupted,
     /// `handle` or `handle_timeout` was called from inside a message handler of the same `Lcm`.
     #[error("handle() called from inside a message handler of the same Lcm instance")]
     Reentrant,

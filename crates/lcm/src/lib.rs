@@ -350,30 +350,39 @@ impl Lcm {
     /// Waits for a message and dispatches it to the matching handlers (blocks indefinitely).
     ///
     /// # Errors
-    /// [`Error::Call`] when liblcm fails, [`Error::Reentrant`] inside a handler.
+    /// [`Error::Call`] when liblcm fails, [`Error::Interrupted`] when a signal interrupted the
+    /// wait, [`Error::Reentrant`] inside a handler.
     ///
     /// # Panics
     /// Resumes a panic raised by a handler during this dispatch.
     pub fn handle(&self) -> Result<(), Error> {
         // SAFETY: valid instance.
-        let rc = self.dispatch(|raw| unsafe { lcm_sys::lcm_handle(raw) })?;
+        let (rc, interrupted) = self.dispatch(|raw| unsafe { lcm_sys::lcm_handle(raw) })?;
+        if interrupted {
+            return Err(Error::Interrupted);
+        }
         check(rc, || "lcm_handle".to_owned())?;
         Ok(())
     }
 
     /// Like [`Lcm::handle`], but waits at most `timeout` (rounded up to whole milliseconds; zero
     /// only dispatches what is already there). `Ok(true)` when a message was handled, `Ok(false)`
-    /// on timeout.
+    /// on timeout, and also when a signal interrupted the wait (so a loop can check its
+    /// Ctrl-C flag).
     ///
     /// # Errors
-    /// As [`Lcm::handle`].
+    /// [`Error::Call`] when liblcm fails, [`Error::Reentrant`] inside a handler.
     ///
     /// # Panics
     /// Resumes a panic raised by a handler during this dispatch.
     pub fn handle_timeout(&self, timeout: Duration) -> Result<bool, Error> {
         let millis = timeout.as_micros().div_ceil(1000).min(c_int::MAX as u128) as c_int;
         // SAFETY: valid instance, non-negative timeout.
-        let rc = self.dispatch(|raw| unsafe { lcm_sys::lcm_handle_timeout(raw, millis) })?;
+        let (rc, interrupted) =
+            self.dispatch(|raw| unsafe { lcm_sys::lcm_handle_timeout(raw, millis) })?;
+        if interrupted {
+            return Ok(false);
+        }
         let rc = check(rc, || format!("lcm_handle_timeout({millis} ms)"))?;
         Ok(rc > 0)
     }
@@ -386,20 +395,26 @@ impl Lcm {
     }
 
     /// Runs one liblcm dispatch call with the bookkeeping around it: refuse re-entry, run the
-    /// deferred unsubscribes, resume a handler's panic.
-    fn dispatch(&self, call: impl FnOnce(*mut lcm_sys::lcm_t) -> c_int) -> Result<c_int, Error> {
+    /// deferred unsubscribes, resume a handler's panic. Returns the C result and whether it
+    /// failed because a signal interrupted the wait (`EINTR`).
+    fn dispatch(
+        &self,
+        call: impl FnOnce(*mut lcm_sys::lcm_t) -> c_int,
+    ) -> Result<(c_int, bool), Error> {
         let inner = &*self.inner;
         if inner.dispatching.replace(true) {
             return Err(Error::Reentrant);
         }
         let rc = call(inner.raw.as_ptr()); // never unwinds: the trampoline catches panics
+        let interrupted =
+            rc < 0 && std::io::Error::last_os_error().kind() == std::io::ErrorKind::Interrupted;
         inner.dispatching.set(false);
         inner.flush_deferred();
         let payload = inner.panic.borrow_mut().take();
         if let Some(payload) = payload {
             panic::resume_unwind(payload);
         }
-        Ok(rc)
+        Ok((rc, interrupted))
     }
 }
 
