@@ -1,0 +1,443 @@
+use super::*;
+use lhd_geometry::AabbConfig;
+use lhd_geometry::truck::{BedConfig, TruckModelKind};
+use lhd_kinematics::SensorOffsets;
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// The shared default geometry (as in config/machine.toml; the system test checks the shipped
+/// files end to end).
+fn device_cfg() -> WorkingDeviceConfig {
+    WorkingDeviceConfig {
+        boom_pivot: [0.0, 0.0, 1.9],
+        boom_length: 3.2,
+        boom_limits: [-0.5, 0.85],
+        bucket_limits: [-1.0, 1.0],
+        limit_tolerance: 0.02,
+        ambiguity_tolerance: 0.002,
+        max_chassis_tilt: 0.35,
+        bucket_width: 3.0,
+        bucket_profile: vec![
+            [-0.15, 0.95],
+            [-0.15, -0.25],
+            [0.20, -0.40],
+            [1.60, -0.35],
+            [0.90, 0.55],
+        ],
+        tooth_tip: [1.75, 0.0, -0.35],
+        boom_arm_width: 0.3,
+        boom_arm_thickness: 0.35,
+        boom_arm_y: vec![-1.0, 1.0],
+        sensors: SensorOffsets::default(),
+    }
+}
+
+fn truck_cfg(model: TruckModelKind) -> TruckConfig {
+    TruckConfig {
+        model,
+        bed: BedConfig {
+            length: 5.6,
+            width: 3.0,
+            floor_bottom: 1.4,
+            floor_thickness: 0.1,
+            wall_thickness: 0.1,
+            side_wall_top: 2.9,
+            front_wall_top: 3.1,
+            tail_top: 1.9,
+        },
+        cab: AabbConfig {
+            min: [5.8, -1.5, 0.6],
+            max: [7.6, -0.3, 2.6],
+        },
+        chassis: AabbConfig {
+            min: [0.0, -1.5, 0.4],
+            max: [7.6, 1.5, 1.4],
+        },
+        naive: AabbConfig {
+            min: [0.0, -1.5, 0.4],
+            max: [5.7, 1.5, 3.1],
+        },
+    }
+}
+
+fn det_cfg() -> TruckDetectorConfig {
+    TruckDetectorConfig {
+        collision_threshold: 0.15,
+        warning_distance: 0.5,
+        angle_period_s: 0.02,
+        truck_pose_period_s: 0.1,
+        stale_periods: 3.0,
+        bucket_box: BucketBox::Exact,
+        accept_degraded_sensors: false,
+        accept_uncertain_truck_pose: false,
+        truck_pose: TruckPoseSource::Topic,
+    }
+}
+
+fn detector(model: TruckModelKind) -> TruckDetector {
+    TruckDetector::new(det_cfg(), device_cfg(), &truck_cfg(model)).unwrap()
+}
+
+const NOW: i64 = 1_000_000_000;
+
+fn angles_for(d: &TruckDetector, q: JointAngles) -> AngleSample {
+    AngleSample {
+        inclinations: d.device().inclinations(&q, 0.0, 0.0),
+        boom_status: SensorStatus::Ok,
+        bucket_status: SensorStatus::Ok,
+        chassis_status: SensorStatus::Ok,
+        stamp_us: NOW - 5_000,
+    }
+}
+
+fn pose(t_bt: Isometry3<f64>) -> TruckPoseSample {
+    TruckPoseSample {
+        t_bt,
+        status: SensorStatus::Ok,
+        stamp_us: NOW - 20_000,
+    }
+}
+
+/// The truck parked across the LHD's path (its x axis along B's -y), so that the point
+/// `(x_t, y_t, z_t)` of T lands on `at` in B.
+fn truck_across(at: Point3<f64>, t_point: Point3<f64>) -> Isometry3<f64> {
+    let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -std::f64::consts::FRAC_PI_2);
+    let t = at - rot * t_point;
+    Isometry3::from_parts(Translation3::from(t), rot)
+}
+
+/// Bucket level (q1 + q2 = 0) over the bed's middle, its box bottom `gap` above the floor.
+fn bucket_over_bed(d: &TruckDetector, gap: f64) -> (AngleSample, TruckPoseSample) {
+    let q = JointAngles {
+        boom: 0.5,
+        bucket: -0.5,
+    };
+    let (_, k) = d.device().frames(&q);
+    let b = d.bucket_box(BucketBox::Exact, &k);
+    let bottom = b.centre.z - b.half_extents.z;
+    // Bed middle in T: x halfway between the tail's inner face and the front wall, y = 0.
+    let bed_mid = Point3::new((0.1 + 5.6) / 2.0, 0.0, 1.5);
+    let t = truck_across(Point3::new(b.centre.x, b.centre.y, bottom - gap), bed_mid);
+    (angles_for(d, q), pose(t))
+}
+
+#[test]
+fn bucket_inside_open_bed_is_no_alarm_but_naive_box_alarms() {
+    for gap in [0.3, 0.6, 1.0] {
+        let parts = detector(TruckModelKind::Parts);
+        let (a, p) = bucket_over_bed(&parts, gap);
+        let v = parts.judge(Some(&a), Some(&p), NOW);
+        assert_ne!(v.state, State::Collision, "gap {gap}: {v:?}");
+        assert_ne!(v.state, State::Fault, "{v:?}");
+        // The bucket is 0.45 m from each side wall horizontally and `gap` above the floor.
+        assert!(v.clearance >= gap.min(0.45) - 1e-6, "{v:?}");
+        assert!(v.sat_value > 0.0, "{v:?}");
+        if gap < 0.45 {
+            assert_eq!(v.part, "floor");
+        }
+        let naive = detector(TruckModelKind::Naive);
+        let v = naive.judge(Some(&a), Some(&p), NOW);
+        assert_eq!(v.state, State::Collision, "naive gap {gap}: {v:?}");
+        assert!(v.clearance < 0.0 && v.sat_value < 0.0);
+        assert_eq!(v.part, "truck");
+    }
+}
+
+/// The truck placed so that its near side wall (right_wall: y_T in [-1.5, -1.4], which faces
+/// the LHD with this pose) has its top `dz` below the bucket's lowest key point, its
+/// thickness centred under it.
+fn bucket_over_near_wall(
+    d: &TruckDetector,
+    q: JointAngles,
+    dz: f64,
+) -> (AngleSample, TruckPoseSample) {
+    let p = d.device().pose(&q);
+    let low = p
+        .key_points
+        .iter()
+        .copied()
+        .min_by(|a, b| a.z.total_cmp(&b.z))
+        .unwrap();
+    let wall_top_mid = Point3::new(2.85, -1.45, 2.9);
+    let t = truck_across(Point3::new(low.x, 0.0, low.z - dz), wall_top_mid);
+    (angles_for(d, q), pose(t))
+}
+
+#[test]
+fn bucket_striking_side_wall_top_is_collision_naming_the_wall() {
+    let d = detector(TruckModelKind::Parts);
+    for q in [
+        JointAngles {
+            boom: 0.5,
+            bucket: -0.5,
+        },
+        JointAngles {
+            boom: 0.7,
+            bucket: -0.2,
+        },
+    ] {
+        // 5 cm into the wall top.
+        let (a, p) = bucket_over_near_wall(&d, q, -0.05);
+        let v = d.judge(Some(&a), Some(&p), NOW);
+        assert_eq!(v.state, State::Collision, "{v:?}");
+        assert_eq!(v.part, "right_wall", "{v:?}");
+        assert!(v.clearance < 0.0 && v.clearance >= -0.05 - 1e-6, "{v:?}");
+        assert!(v.sat_value < 0.0);
+        // 10 cm above it: still below the 0.15 m threshold.
+        let (a, p) = bucket_over_near_wall(&d, q, 0.10);
+        let v = d.judge(Some(&a), Some(&p), NOW);
+        assert_eq!(v.state, State::Collision, "{v:?}");
+        assert_eq!(v.part, "right_wall");
+        assert!((v.clearance - 0.10).abs() < 1e-6, "{v:?}");
+        assert!(v.sat_value > 0.0 && v.sat_value <= v.clearance + 1e-9);
+        // 30 cm above: WARNING; 80 cm: CLEAR.
+        let (a, p) = bucket_over_near_wall(&d, q, 0.30);
+        assert_eq!(d.judge(Some(&a), Some(&p), NOW).state, State::Warning);
+        let (a, p) = bucket_over_near_wall(&d, q, 0.80);
+        let v = d.judge(Some(&a), Some(&p), NOW);
+        assert_eq!(v.state, State::Clear, "{v:?}");
+        assert!((v.clearance - 0.80).abs() < 1e-6, "{v:?}");
+        // The closest points are 0.8 m apart, the one on the bucket is its lowest point.
+        assert!(((v.closest_truck - v.closest_bucket).norm() - 0.8).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn missing_stale_and_bad_inputs_are_fault() {
+    let d = detector(TruckModelKind::Parts);
+    let (a, p) = bucket_over_bed(&d, 0.6);
+    assert_ne!(d.judge(Some(&a), Some(&p), NOW).state, State::Fault);
+    let fault = |a: Option<&AngleSample>, p: Option<&TruckPoseSample>, now: i64, needle: &str| {
+        let v = d.judge(a, p, now);
+        assert_eq!(v.state, State::Fault, "{v:?}");
+        assert!(
+            v.fault_reason.contains(needle),
+            "{:?} lacks {needle:?}",
+            v.fault_reason
+        );
+        assert!(v.clearance.is_nan() && v.sat_value.is_nan());
+    };
+    fault(None, Some(&p), NOW, "no LHD_ANGLES");
+    fault(Some(&a), None, NOW, "no TRUCK_POSE");
+    // Three periods of 20 ms: 60 ms.
+    fault(Some(&a), Some(&p), a.stamp_us + 60_001, "LHD_ANGLES stale");
+    assert_ne!(
+        d.judge(Some(&a), Some(&p), a.stamp_us + 60_000).state,
+        State::Fault
+    );
+    // Truck pose: three periods of 100 ms.
+    fault(Some(&a), Some(&p), p.stamp_us + 300_001, "");
+    for (field, status, needle) in [
+        (0, SensorStatus::Failed, "boom inclinometer status FAILED"),
+        (
+            1,
+            SensorStatus::NoData,
+            "bucket inclinometer status NO_DATA",
+        ),
+        (
+            2,
+            SensorStatus::Degraded,
+            "chassis inclinometer status DEGRADED",
+        ),
+        (0, SensorStatus::Unknown(9), "unknown (9)"),
+    ] {
+        let mut b = a;
+        match field {
+            0 => b.boom_status = status,
+            1 => b.bucket_status = status,
+            _ => b.chassis_status = status,
+        }
+        fault(Some(&b), Some(&p), NOW, needle);
+    }
+    let mut lost = p;
+    lost.status = SensorStatus::Failed;
+    fault(Some(&a), Some(&lost), NOW, "truck pose status FAILED");
+    let mut unc = p;
+    unc.status = SensorStatus::Degraded;
+    fault(Some(&a), Some(&unc), NOW, "truck pose status UNCERTAIN");
+    let mut nan = a;
+    nan.inclinations.boom = f64::NAN;
+    fault(Some(&nan), Some(&p), NOW, "not finite");
+    let mut high = a;
+    high.inclinations.boom = 1.3;
+    fault(Some(&high), Some(&p), NOW, "boom inclination");
+    let mut tilt = a;
+    tilt.inclinations.chassis_roll = 0.5;
+    fault(Some(&tilt), Some(&p), NOW, "roll");
+    let mut bad_pose = p;
+    bad_pose.t_bt.translation.vector.x = f64::INFINITY;
+    fault(Some(&a), Some(&bad_pose), NOW, "not finite");
+}
+
+#[test]
+fn degraded_sensors_are_accepted_only_when_configured() {
+    let mut cfg = det_cfg();
+    cfg.accept_degraded_sensors = true;
+    cfg.accept_uncertain_truck_pose = true;
+    let d = TruckDetector::new(cfg, device_cfg(), &truck_cfg(TruckModelKind::Parts)).unwrap();
+    let (mut a, mut p) = bucket_over_bed(&d, 0.6);
+    a.boom_status = SensorStatus::Degraded;
+    p.status = SensorStatus::Degraded;
+    assert_ne!(d.judge(Some(&a), Some(&p), NOW).state, State::Fault);
+    a.boom_status = SensorStatus::Failed;
+    assert_eq!(d.judge(Some(&a), Some(&p), NOW).state, State::Fault);
+}
+
+#[test]
+fn fixed_truck_pose_needs_no_messages() {
+    let probe = detector(TruckModelKind::Parts);
+    let (a, p) = bucket_over_bed(&probe, 0.6);
+    let mut cfg = det_cfg();
+    let q = p.t_bt.rotation.quaternion();
+    cfg.truck_pose = TruckPoseSource::Fixed {
+        position: p.t_bt.translation.vector.into(),
+        orientation: [q.w, q.i, q.j, q.k],
+    };
+    let d =
+        TruckDetector::new(cfg.clone(), device_cfg(), &truck_cfg(TruckModelKind::Parts)).unwrap();
+    let v = d.judge(Some(&a), None, NOW);
+    let w = probe.judge(Some(&a), Some(&p), NOW);
+    assert!((v.clearance - w.clearance).abs() < 1e-9 && v.state == w.state);
+    // Still FAULT without angles.
+    assert_eq!(d.judge(None, None, NOW).state, State::Fault);
+    cfg.truck_pose = TruckPoseSource::Fixed {
+        position: [0.0; 3],
+        orientation: [2.0, 0.0, 0.0, 0.0],
+    };
+    assert!(TruckDetector::new(cfg, device_cfg(), &truck_cfg(TruckModelKind::Parts)).is_err());
+}
+
+#[test]
+fn ambiguous_inclinations_take_the_worst_solution() {
+    let d = detector(TruckModelKind::Parts);
+    // Boom high, bucket curled 0.9 rad: the bucket axis is 1.7 rad up, past the vertical; the
+    // mirror solution has q2 = pi - 1.7 - 0.8.
+    let truth = JointAngles {
+        boom: 0.8,
+        bucket: 0.9,
+    };
+    let mirror = JointAngles {
+        boom: 0.8,
+        bucket: std::f64::consts::PI - 1.7 - 0.8,
+    };
+    let a = angles_for(&d, truth);
+    // Put the wall just under the mirror pose's lowest point: the mirror collides.
+    let (_, p_mirror) = bucket_over_near_wall(&d, mirror, -0.02);
+    let v = d.judge(Some(&a), Some(&p_mirror), NOW);
+    assert_eq!(v.candidates, 2);
+    assert_eq!(v.state, State::Collision, "{v:?}");
+    // And the same with the wall under the true pose.
+    let (_, p_truth) = bucket_over_near_wall(&d, truth, -0.02);
+    let v = d.judge(Some(&a), Some(&p_truth), NOW);
+    assert_eq!(v.state, State::Collision, "{v:?}");
+    let q = v.joint_angles.unwrap();
+    assert!(
+        (q.bucket - truth.bucket).abs() < 1e-9,
+        "worst is the true pose here: {q:?}"
+    );
+}
+
+/// Random poses: the verdict's values are consistent with each other and with an exact
+/// distance computed independently (parry's dispatcher on the hull and each part's cuboid).
+#[test]
+fn verdicts_are_consistent_on_random_poses() {
+    let d = detector(TruckModelKind::Parts);
+    let hull =
+        parry3d_f64::shape::ConvexPolyhedron::from_convex_hull(d.device().key_points_local())
+            .unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut states = [0usize; 4];
+    for _ in 0..3000 {
+        let q = JointAngles {
+            boom: rng.random_range(-0.5..0.85),
+            bucket: rng.random_range(-1.0..1.0),
+        };
+        let yaw = rng.random_range(-3.2..3.2);
+        let t = Isometry3::new(
+            Vector3::new(
+                rng.random_range(2.0..9.0),
+                rng.random_range(-6.0..6.0),
+                rng.random_range(-1.5..1.5),
+            ),
+            Vector3::z() * yaw,
+        );
+        let a = angles_for(&d, q);
+        let v = d.judge(Some(&a), Some(&pose(t)), NOW);
+        states[v.state.as_i8() as usize] += 1;
+        if v.state == State::Fault {
+            assert!(
+                v.fault_reason.contains("ambiguous") || v.candidates == 0,
+                "{v:?}"
+            );
+            continue;
+        }
+        if v.sat_value > 0.0 {
+            assert!(v.clearance >= v.sat_value - 1e-9, "{v:?}");
+        } else {
+            assert_ne!(v.state, State::Clear, "{v:?}");
+        }
+        if v.candidates == 1 {
+            // The angles the detector used (near the fold the two solutions merge into their
+            // midpoint, up to 1 mrad from the truth).
+            let used = v.joint_angles.unwrap();
+            assert!(
+                (used.boom - q.boom).abs() < 1.001e-3 && (used.bucket - q.bucket).abs() < 1.001e-3
+            );
+            let q = used;
+            let (_, k) = d.device().frames(&q);
+            let mut exact = f64::INFINITY;
+            for part in d.truck().parts() {
+                let b = part.local.transformed(&t);
+                let dist = parry3d_f64::query::distance(&k, &hull, &b.pose(), &b.cuboid()).unwrap();
+                exact = exact.min(dist);
+            }
+            if v.clearance > 0.0 {
+                assert!(
+                    (v.clearance - exact).abs() < 1e-6,
+                    "{} vs {exact}",
+                    v.clearance
+                );
+                assert!(((v.closest_truck - v.closest_bucket).norm() - v.clearance).abs() < 1e-6);
+            } else {
+                assert!(exact < 1e-9);
+            }
+            assert!((v.tooth_tip - d.device().pose(&q).tooth_tip).norm() < 1e-12);
+        }
+    }
+    // The sweep covers every non-fault state.
+    assert!(
+        states[0] > 100 && states[1] > 50 && states[2] > 50,
+        "{states:?}"
+    );
+}
+
+/// How much larger the paper's PCA box is than the bucket's known box (the figure is pose
+/// independent: both boxes move rigidly with the bucket).
+#[test]
+fn pca_box_is_larger_than_the_exact_box() {
+    let d = detector(TruckModelKind::Parts);
+    let mut ratios = Vec::new();
+    for q in [
+        JointAngles {
+            boom: 0.0,
+            bucket: 0.0,
+        },
+        JointAngles {
+            boom: 0.6,
+            bucket: -0.9,
+        },
+    ] {
+        let (_, k) = d.device().frames(&q);
+        let exact = d.bucket_box(BucketBox::Exact, &k);
+        let pca = d.bucket_box(BucketBox::Pca, &k);
+        let pose = d.device().pose(&q);
+        for p in &pose.key_points {
+            assert!(exact.contains_point(p, 1e-9) && pca.contains_point(p, 1e-9));
+        }
+        ratios.push(pca.volume() / exact.volume());
+    }
+    eprintln!("PCA / exact bucket box volume: {ratios:?}");
+    assert!((ratios[0] - ratios[1]).abs() < 1e-6);
+    assert!(ratios[0] > 1.0, "{ratios:?}");
+}
