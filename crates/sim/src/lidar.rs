@@ -57,16 +57,17 @@ pub fn cast_ray_mesh(
                 let mut tmin = 0.0_f64;
                 let mut tmax = best;
                 for a in 0..3 {
+                    if dir[a] == 0.0 {
+                        // Parallel to this slab: inside it or never.
+                        if origin[a] < lo[a] || origin[a] > hi[a] {
+                            return f64::MAX;
+                        }
+                        continue;
+                    }
                     let t1 = (lo[a] - origin[a]) * inv[a];
                     let t2 = (hi[a] - origin[a]) * inv[a];
-                    // NaN (0 * inf, origin on a slab of a zero-thickness box) keeps the interval.
-                    let (n, f) = if t1 <= t2 { (t1, t2) } else { (t2, t1) };
-                    if n > tmin {
-                        tmin = n;
-                    }
-                    if f < tmax {
-                        tmax = f;
-                    }
+                    tmin = tmin.max(t1.min(t2));
+                    tmax = tmax.min(t1.max(t2));
                 }
                 if tmin <= tmax { tmin } else { f64::MAX }
             },
