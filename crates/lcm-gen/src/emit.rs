@@ -85,10 +85,37 @@ fn check_ident(s: &Struct, line: usize, name: &str, what: &str) -> Result<(), Er
 
 fn doc(out: &mut String, indent: &str, lines: &[String]) {
     for l in lines {
+        if l.is_empty() {
+            let _ = writeln!(out, "{indent}#[doc = \"\"]");
+        }
         for l in l.lines() {
-            let _ = writeln!(out, "{indent}#[doc = {:?}]", format!(" {}", l.trim_end()));
+            let _ = writeln!(
+                out,
+                "{indent}#[doc = {:?}]",
+                format!(" {}", escape_markdown(l.trim_end()))
+            );
         }
     }
+}
+
+/// LCM comments are plain text: keep `<` and `>` outside code spans from becoming HTML.
+fn escape_markdown(line: &str) -> String {
+    let mut out = String::with_capacity(line.len());
+    let mut in_code = false;
+    for c in line.chars() {
+        match c {
+            '`' => {
+                in_code = !in_code;
+                out.push(c);
+            }
+            '<' | '>' if !in_code => {
+                out.push('\\');
+                out.push(c);
+            }
+            _ => out.push(c),
+        }
+    }
+    out
 }
 
 fn declaration(m: &Member) -> String {
@@ -400,7 +427,7 @@ impl Ctx<'_> {
         }
         d.push(format!(
             "LCM type `{full}`, fingerprint `{fp:#018x}`, declared in `{}`.",
-            s.file.display()
+            file_name(&s.file)
         ));
         doc(out, ind, &d);
         let derivable = s.members.iter().all(|m| {
@@ -626,6 +653,14 @@ impl Ctx<'_> {
     }
 }
 
+/// The file name of a definition (generated code does not depend on where the checkout is).
+fn file_name(path: &std::path::Path) -> String {
+    path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
+}
+
 fn float_literal(v: f64, ty: Primitive) -> String {
     let t = prim_rust(ty);
     if v.is_nan() {
@@ -703,7 +738,7 @@ pub fn generate(schema: &Schema, options: &Options) -> Result<String, Error> {
     let files: std::collections::BTreeSet<String> = schema
         .structs()
         .iter()
-        .map(|s| s.file.display().to_string())
+        .map(|s| file_name(&s.file))
         .collect();
     let _ = writeln!(
         out,
