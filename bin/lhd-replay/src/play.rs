@@ -70,6 +70,15 @@ struct FileConfig {
     logger: Option<serde::de::IgnoredAny>,
 }
 
+/// Prints a line above the progress bar, or on stderr when there is no bar.
+fn say(pb: &ProgressBar, msg: impl AsRef<str>) {
+    if pb.is_hidden() {
+        eprintln!("{}", msg.as_ref());
+    } else {
+        pb.println(msg);
+    }
+}
+
 struct Rename {
     re: Regex,
     to: String,
@@ -208,7 +217,7 @@ pub fn run(a: PlayArgs) -> Result<ExitCode> {
     let _keys = if show_progress {
         let k = KeyboardGuard::start(paused.clone(), shutdown.clone());
         if k.is_some() {
-            pb.println("space: pause/resume, q: quit");
+            say(&pb, "space: pause/resume, q: quit");
         }
         k
     } else {
@@ -233,7 +242,7 @@ pub fn run(a: PlayArgs) -> Result<ExitCode> {
                     if n.passes == 1 {
                         n.skipped_regions += 1;
                         n.skipped_bytes += s.bytes;
-                        pb.println(crate::report_skip(&a.log, &s));
+                        say(&pb, crate::report_skip(&a.log, &s));
                     }
                     continue;
                 }
@@ -286,7 +295,7 @@ pub fn run(a: PlayArgs) -> Result<ExitCode> {
                 Err(err) => {
                     n.publish_errors += 1;
                     if n.publish_errors <= 10 {
-                        pb.println(format!("publish on {channel} failed: {err}"));
+                        say(&pb, format!("publish on {channel} failed: {err}"));
                     }
                 }
             }

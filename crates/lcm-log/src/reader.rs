@@ -37,8 +37,8 @@ impl Default for ReaderOptions {
 pub enum SkipReason {
     /// No sync word where an event should start (garbage between events).
     NoSyncWord,
-    /// A sync word followed by lengths that cannot be right (zero or too long a channel, too much
-    /// data, more than the rest of the file).
+    /// A sync word followed by lengths that cannot be right (zero or too long a channel, more
+    /// data than any LCM message).
     ImplausibleHeader {
         /// The channel length in the header.
         channel_len: u32,
@@ -47,7 +47,8 @@ pub enum SkipReason {
     },
     /// The channel name is not UTF-8.
     BadChannel,
-    /// The file ends before the event does (a log cut off mid-event).
+    /// The file ends before the event does (a log cut off mid-event, or damaged lengths that
+    /// claim more than the rest of the file).
     Truncated {
         /// Bytes the event needs (header, channel and data).
         needed: u64,
@@ -334,16 +335,19 @@ impl<R: Read> LogReader<R> {
         let cl = channel_len as usize;
         let dl = data_len as usize;
         let total = HEADER_LEN + cl + dl;
-        let fits = self
-            .remaining_from(rel)
-            .is_none_or(|rem| total as u64 <= rem);
-        if cl == 0 || cl > self.opts.max_channel_len || dl > self.opts.max_data_len || !fits {
+        if cl == 0 || cl > self.opts.max_channel_len || dl > self.opts.max_data_len {
             return Err(SkipReason::ImplausibleHeader {
                 channel_len,
                 data_len,
             });
         }
-        Ok(total)
+        match self.remaining_from(rel) {
+            Some(rem) if total as u64 > rem => Err(SkipReason::Truncated {
+                needed: total as u64,
+                available: rem,
+            }),
+            _ => Ok(total),
+        }
     }
 
     fn step(&mut self) -> io::Result<Step> {

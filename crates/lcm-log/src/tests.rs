@@ -147,10 +147,19 @@ fn truncation_at_every_byte_keeps_every_whole_event() {
 
 #[test]
 fn truncated_event_reports_its_size() {
+    for known in [false, true] {
+        truncated_event_reports_its_size_with(known);
+    }
+}
+
+fn truncated_event_reports_its_size_with(known_len: bool) {
     let events = sample_events();
     let bytes = encode(&events);
     let cut = bytes.len() - 3;
     let mut r = LogReader::new(&bytes[..cut]);
+    if known_len {
+        r = r.with_total_len(cut as u64);
+    }
     let mut items = Vec::new();
     while let Some(i) = r.next_item().unwrap() {
         items.push(i);
