@@ -41,12 +41,14 @@ pub fn true_channels(s: &MachineState) -> [f64; 4] {
     [boom, bucket, s.pitch, s.roll]
 }
 
-/// Samples the sensors. `state` gives the machine's true state at a time.
-pub fn sample(
+/// Samples the sensors: sample number `index` of a stream at `config.rate_hz`, whose noise is
+/// drawn from `(seed, index)`. `state_of` gives the machine's true state at the instant of a sample
+/// index (so the caller decides which clock the indices count on).
+pub fn sample_indexed(
     config: &InclinometersConfig,
     seed: u64,
     index: i64,
-    state: impl Fn(f64) -> MachineState,
+    state_of: impl Fn(i64) -> MachineState,
 ) -> InclinationSample {
     let dt = 1.0 / config.rate_hz;
     let sensors: [&SensorConfig; 4] = [
@@ -57,10 +59,9 @@ pub fn sample(
     ];
     let tau = sensors.iter().map(|s| s.time_constant).fold(0.0, f64::max);
     let window = ((8.0 * tau / dt).ceil() as i64).min(100_000);
-    let t_of = |k: i64| k as f64 * dt;
-    let mut y = true_channels(&state(t_of(index - window)));
+    let mut y = true_channels(&state_of(index - window));
     for k in (index - window + 1)..=index {
-        let x = true_channels(&state(t_of(k)));
+        let x = true_channels(&state_of(k));
         for c in 0..4 {
             let s = sensors[c];
             let xk = x[c] + s.noise_std * gauss(seed, c as u64, k);
@@ -74,7 +75,7 @@ pub fn sample(
     }
     if window == 0 {
         // No filter at all: apply the noise of this sample.
-        let x = true_channels(&state(t_of(index)));
+        let x = true_channels(&state_of(index));
         for c in 0..4 {
             y[c] = x[c] + sensors[c].noise_std * gauss(seed, c as u64, index);
         }
@@ -92,12 +93,24 @@ pub fn sample(
         .collect();
     InclinationSample {
         index,
-        stamp: t_of(index),
+        stamp: index as f64 * dt,
         boom: out[0],
         bucket: out[1],
         pitch: out[2],
         roll: out[3],
     }
+}
+
+/// Samples the sensors with indices counted from scenario time 0: sample `index` is taken at
+/// `index / rate`; `state` gives the machine's true state at a scenario time.
+pub fn sample(
+    config: &InclinometersConfig,
+    seed: u64,
+    index: i64,
+    state: impl Fn(f64) -> MachineState,
+) -> InclinationSample {
+    let dt = 1.0 / config.rate_hz;
+    sample_indexed(config, seed, index, |k| state(k as f64 * dt))
 }
 
 #[cfg(test)]

@@ -35,7 +35,7 @@ pub use inclinometer::InclinationSample;
 pub use lhd::MachineState;
 pub use lidar::{Frame, Hit};
 pub use scenario::{Scenario, ScenarioFile, WorldState};
-pub use simulation::{Simulation, Truth, quaternion_wxyz};
+pub use simulation::{Simulation, Timeline, Truth, quaternion_wxyz};
 pub use truth::Clearance;
 
 /// Errors of the simulator.

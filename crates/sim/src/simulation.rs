@@ -148,6 +148,12 @@ impl Simulation {
     /// The scan captured at scenario time `t` (all rays at that instant). Its noise depends only on
     /// `(seed, t rounded to the microsecond)`.
     pub fn lidar_frame(&self, t: f64) -> Frame {
+        self.lidar_frame_keyed(t, (t * 1e6).round() as i64)
+    }
+
+    /// The scan at scenario time `t` with its noise drawn from `(seed, noise_key)`; a publisher
+    /// that loops a scenario keys each scan by its wall-clock stamp so loops differ.
+    pub fn lidar_frame_keyed(&self, t: f64, noise_key: i64) -> Frame {
         let w = self.scenario.state_at(t);
         let poses = self.lhd.poses(&w.machine);
         let id = Isometry3::identity();
@@ -184,12 +190,11 @@ impl Simulation {
                 hit: Hit::Pile,
             },
         ];
-        let key = (t * 1e6).round() as i64;
         self.lidar.scan(
             &(poses.base * self.lidar.mount()),
             &targets,
             self.seed,
-            key,
+            noise_key,
             t,
         )
     }
@@ -204,6 +209,26 @@ impl Simulation {
         inclinometer::sample(&self.config.inclinometers, self.seed, index, |t| {
             self.state_at(t)
         })
+    }
+
+    /// Inclinometer sample number `index` on a clock: the sample is taken at clock time
+    /// `index * inclination_period_us()`, where the machine is in the state of scenario time
+    /// `timeline.scenario_time(...)`. Its noise depends on `(seed, index)` only.
+    pub fn inclination_sample_on(&self, timeline: &Timeline, index: i64) -> InclinationSample {
+        let p = self.inclination_period_us();
+        inclinometer::sample_indexed(&self.config.inclinometers, self.seed, index, |k| {
+            self.state_at(timeline.scenario_time(k.saturating_mul(p)))
+        })
+    }
+
+    /// Inclinometer sample period, whole microseconds.
+    pub fn inclination_period_us(&self) -> i64 {
+        ((1e6 / self.config.inclinometers.rate_hz).round() as i64).max(1)
+    }
+
+    /// LiDAR scan period, whole microseconds.
+    pub fn lidar_period_us(&self) -> i64 {
+        ((1e6 / self.config.lidar.rate_hz).round() as i64).max(1)
     }
 
     /// The latest inclinometer sample at `t`.
@@ -235,7 +260,68 @@ impl Simulation {
     }
 }
 
+/// Maps a clock in microseconds (e.g. since the Unix epoch) to scenario time.
+///
+/// Two processes that share a timeline agree on the scenario's state at every clock instant, with
+/// no communication: the publishers use `start_utime = 0` (the Unix epoch) by default and loop,
+/// so scenario time is wall-clock time modulo the scenario's length.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Timeline {
+    /// Clock time of scenario time 0, microseconds.
+    pub start_utime: i64,
+    /// Scenario length, microseconds (at least 1).
+    pub duration_us: i64,
+    /// Repeat the scenario; otherwise hold its first state before the start and its last after.
+    pub looped: bool,
+}
+
+impl Timeline {
+    /// A timeline for a scenario of `duration` seconds starting at `start_utime`.
+    pub fn new(start_utime: i64, duration: f64, looped: bool) -> Self {
+        Self {
+            start_utime,
+            duration_us: ((duration * 1e6).round() as i64).max(1),
+            looped,
+        }
+    }
+
+    /// Scenario time (s) at clock time `utime`.
+    pub fn scenario_time(&self, utime: i64) -> f64 {
+        let d = utime.saturating_sub(self.start_utime);
+        let us = if self.looped {
+            d.rem_euclid(self.duration_us)
+        } else {
+            d.clamp(0, self.duration_us)
+        };
+        us as f64 / 1e6
+    }
+
+    /// How many times the scenario has restarted at `utime` (0 during the first run).
+    pub fn loop_index(&self, utime: i64) -> i64 {
+        utime
+            .saturating_sub(self.start_utime)
+            .div_euclid(self.duration_us)
+    }
+}
+
 /// Quaternion as (w, x, y, z), the wire order of the messages.
 pub fn quaternion_wxyz(q: &UnitQuaternion<f64>) -> [f64; 4] {
     [q.w, q.i, q.j, q.k]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn timeline_loops_on_the_epoch_and_holds_when_not_looped() {
+        let tl = Timeline::new(0, 20.0, true);
+        assert_eq!(tl.scenario_time(1_700_000_003_500_000), 3.5);
+        assert_eq!(tl.loop_index(1_700_000_003_500_000), 85_000_000);
+        assert_eq!(tl.scenario_time(-1_000_000), 19.0);
+        let once = Timeline::new(5_000_000, 20.0, false);
+        assert_eq!(once.scenario_time(0), 0.0);
+        assert_eq!(once.scenario_time(7_000_000), 2.0);
+        assert_eq!(once.scenario_time(90_000_000), 20.0);
+    }
 }
