@@ -120,6 +120,31 @@ fn c_time(exe: &Path, data: &Path, mode: &str, iters: u64) -> Duration {
     Duration::from_nanos(ns)
 }
 
+/// A load-robust cross-check printed before criterion runs: Rust and C measured alternately,
+/// 40 rounds of 20 iterations, best round of each (on a shared, busy machine criterion's
+/// means of runs taken minutes apart differ by more than the effect being measured).
+fn interleaved(exe: &Path, data: &Path, msg: &PointCloud, bytes: &[u8]) {
+    let (mut re, mut ce, mut rd, mut cd) =
+        (Duration::MAX, Duration::MAX, Duration::MAX, Duration::MAX);
+    for _ in 0..40 {
+        let t = std::time::Instant::now();
+        for _ in 0..20 {
+            black_box(black_box(msg).encode().expect("encode"));
+        }
+        re = re.min(t.elapsed() / 20);
+        ce = ce.min(c_time(exe, data, "encode", 20) / 20);
+        let t = std::time::Instant::now();
+        for _ in 0..20 {
+            black_box(PointCloud::decode(black_box(bytes)).expect("decode"));
+        }
+        rd = rd.min(t.elapsed() / 20);
+        cd = cd.min(c_time(exe, data, "decode", 20) / 20);
+    }
+    eprintln!(
+        "interleaved best of 40 rounds: encode rust {re:?} c {ce:?}; decode rust {rd:?} c {cd:?}"
+    );
+}
+
 fn bench(c: &mut Criterion) {
     let tmp = tempfile::tempdir().expect("tempdir");
     let exe = build_c(tmp.path());
@@ -128,6 +153,7 @@ fn bench(c: &mut Criterion) {
     let data = tmp.path().join("cloud.bin");
     std::fs::write(&data, &bytes).expect("write message");
     eprintln!("point_cloud_t with {POINTS} points: {} bytes", bytes.len());
+    interleaved(&exe, &data, &msg, &bytes);
 
     let mut g = c.benchmark_group("point_cloud_115200");
     g.throughput(Throughput::Bytes(bytes.len() as u64));
