@@ -19,7 +19,13 @@
 //! or `RefCell`s shared with the rest of the thread, with no locking. The types enforce it (they
 //! hold an `Rc`; a compile-time assertion in this crate keeps it so). A program that publishes
 //! from several threads creates one `Lcm` per thread: instances are independent and cheap, and
-//! liblcm delivers multicast to every instance on the same group and port.
+//! liblcm delivers multicast to every instance on the same group and port. (A `Send` `Lcm`
+//! would carry handlers that are not `Send` to another thread, so it cannot be one.)
+//!
+//! ```compile_fail
+//! fn must_be_send<T: Send>() {}
+//! must_be_send::<lcm::Lcm>(); // does not compile: an `Lcm` stays on its thread
+//! ```
 //!
 //! # Handlers
 //!
@@ -32,11 +38,6 @@
 //!   handlers of that dispatch are skipped, and the panic resumes from `handle` once liblcm has
 //!   returned.
 //! * Calling `handle` from inside a handler returns [`Error::Reentrant`].
-//!
-//! ```compile_fail
-//! fn must_be_send<T: Send>() {}
-//! must_be_send::<lcm::Lcm>(); // does not compile: an `Lcm` stays on its thread
-//! ```
 //!
 //! A [`Subscription`] keeps its `Lcm`'s C instance alive, so it can never dangle: the C instance
 //! is destroyed when the `Lcm` and all its subscriptions are gone.
@@ -443,8 +444,10 @@ impl Subscription {
         &self.regex
     }
 
-    /// Sets how many received messages may wait for this handler (liblcm's default: 30). When
-    /// the queue is full, new messages are dropped. `0` means no limit.
+    /// Sets how many received messages may wait for this handler (liblcm's default: 30); `0`
+    /// means no limit. When the queue is full, liblcm 1.3.1 drops the newly arriving messages
+    /// silently and keeps the old ones (measured on udpm: capacity `n` lets `n` or `n + 1` of a
+    /// burst through). `memq://` does not enforce the capacity.
     ///
     /// # Errors
     /// [`Error::OutOfRange`] above `i32::MAX`, [`Error::Call`] when liblcm refuses.
