@@ -44,7 +44,7 @@ fn main() {
     std::fs::create_dir_all(&dir).expect("temp dir");
     let file = dir.join("soak.lcmlog");
     let logger_bin = PathBuf::from(env!("CARGO_BIN_EXE_lhd-logger"));
-    let mut logger = Command::new(&logger_bin)
+    let logger = Command::new(&logger_bin)
         .args(["--lcm-url", &url, "--json-summary"])
         .args([
             "--channels",
