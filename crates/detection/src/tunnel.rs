@@ -325,6 +325,8 @@ pub struct Prediction {
     pub bucket: Obb,
     /// Boom arms and chassis.
     pub machine: Vec<Obb>,
+    /// The tooth tip in the LHD base frame B, when known.
+    pub tooth_tip_base: Option<Point3<f64>>,
 }
 
 /// What the detector knows about the bucket's pose for this frame.
@@ -714,7 +716,11 @@ impl MachineModel {
             .map(|(iso, h)| Obb::new(&(t_lb * iso), h))
             .collect();
         machine.extend(self.chassis.iter().map(|c| c.transformed(&t_lb)));
-        Ok(Prediction { bucket, machine })
+        Ok(Prediction {
+            bucket,
+            machine,
+            tooth_tip_base: Some(pose.tooth_tip),
+        })
     }
 }
 
@@ -842,6 +848,7 @@ mod tests {
         Prediction {
             bucket: Obb::new(&b.pose, b.half),
             machine: Vec::new(),
+            tooth_tip_base: None,
         }
     }
 
