@@ -508,3 +508,47 @@ fn export_writes_ply_pcd_csv_and_json_lines() {
     assert!(!out.status.success());
     assert!(stderr(&out).contains("--overwrite"), "{}", stderr(&out));
 }
+
+#[test]
+fn space_pauses_and_resumes_on_a_terminal() {
+    use std::io::Write;
+    // script(1) runs the player on a pseudo-terminal and forwards our pipe to it as key presses.
+    let url = lcm::udpm::test_url();
+    let dir = tempdir();
+    let log = file_in(&dir, "keys.lcmlog");
+    log_at(&log, &[0, 500, 1000]);
+    let got = Collector::start(&url, "RPL_A");
+    let cmd = format!(
+        "{} play --lcm-url '{url}' '{}'",
+        lhd_system_tests::bin("lhd-replay").display(),
+        log.display()
+    );
+    let mut child = Command::new("script")
+        .args(["-qfec", &cmd, "/dev/null"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("script(1) (package bsdutils)");
+    assert!(got.wait_for(1, Duration::from_secs(10)), "first message");
+    let mut keys = child.stdin.take().unwrap();
+    std::thread::sleep(Duration::from_millis(200));
+    keys.write_all(b" ").unwrap(); // pause at log +0.2 s
+    keys.flush().unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    assert_eq!(got.count(), 1, "paused: the message due at +0.5 s is held");
+    keys.write_all(b" ").unwrap(); // resume
+    keys.flush().unwrap();
+    assert!(got.wait_for(3, Duration::from_secs(5)), "resumed");
+    let st = child.wait().unwrap();
+    assert!(st.success(), "{st:?}");
+    let got = got.finish();
+    let t = |i: usize| got[i].at.duration_since(got[0].at).as_secs_f64();
+    // Held for the 1.5 s pause, then the original spacing continues.
+    assert!(t(1) > 1.6, "second message at +{:.2} s", t(1));
+    assert!(
+        (t(2) - t(1) - 0.5).abs() < 0.1,
+        "{:.3} s apart",
+        t(2) - t(1)
+    );
+}

@@ -111,11 +111,11 @@ fn main() {
     }
     let elapsed = start.elapsed();
     std::thread::sleep(Duration::from_secs(1));
-    let st = Command::new("kill")
-        .args(["-INT", &logger.id().to_string()])
-        .status()
-        .expect("kill");
-    assert!(st.success());
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(logger.id() as i32),
+        nix::sys::signal::Signal::SIGINT,
+    )
+    .expect("SIGINT to the logger");
     let out = logger.wait_with_output().expect("logger output");
     let summary = String::from_utf8_lossy(&out.stdout).into_owned();
 

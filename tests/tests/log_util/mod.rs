@@ -54,14 +54,16 @@ impl Proc {
         std::fs::read_to_string(self.err.path()).unwrap_or_default()
     }
 
-    /// Sends a signal by name (`INT`, `TERM`) with kill(1).
+    /// Sends a signal by name (`INT`, `TERM`).
     pub fn signal(&self, sig: &str) {
-        let st = Command::new("kill")
-            .arg(format!("-{sig}"))
-            .arg(self.pid().to_string())
-            .status()
-            .expect("kill(1)");
-        assert!(st.success(), "kill -{sig} {} failed", self.pid());
+        use nix::sys::signal::{Signal, kill};
+        let sig = match sig {
+            "INT" => Signal::SIGINT,
+            "TERM" => Signal::SIGTERM,
+            other => panic!("signal {other} not used by the tests"),
+        };
+        let pid = nix::unistd::Pid::from_raw(self.pid() as i32);
+        kill(pid, sig).unwrap_or_else(|e| panic!("kill({pid}, {sig}): {e}"));
     }
 
     fn output(&self, status: ExitStatus) -> Output {
