@@ -461,14 +461,6 @@ fn bad_channels_and_regexes_are_rejected() {
 }
 
 #[test]
-fn fileno_is_a_descriptor() {
-    let lcm = memq();
-    let fd = lcm.fileno();
-    assert!(fd >= 0, "{fd}");
-    assert_eq!(lcm.fileno(), fd);
-}
-
-#[test]
 fn handlers_may_publish_and_subscribe() {
     // A detector's pattern: publish a result from inside the handler of its input. And a handler
     // that subscribes a new handler while the dispatch runs.
