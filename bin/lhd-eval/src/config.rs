@@ -1,0 +1,243 @@
+//! `config/eval.toml` and the files it names, loaded with `FILE:KEY=VALUE` overrides.
+
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// `config/eval.toml`.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalConfig {
+    pub files: Files,
+    pub run: RunConfig,
+    pub variants: Vec<VariantConfig>,
+    pub sensor_profiles: std::collections::BTreeMap<String, Vec<String>>,
+    pub plots: PlotConfig,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Files {
+    pub sim: PathBuf,
+    pub machine: PathBuf,
+    pub tunnel_detector: PathBuf,
+    pub truck_detector: PathBuf,
+    pub suite: PathBuf,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    pub seed: u64,
+    pub threads: usize,
+    pub frame_stride: usize,
+    pub angle_max_age: f64,
+    pub error_below: f64,
+    pub moving_speed: f64,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct VariantConfig {
+    pub name: String,
+    #[serde(default = "both")]
+    pub detectors: Vec<Detector>,
+    #[serde(default)]
+    pub set: Vec<String>,
+}
+
+fn both() -> Vec<Detector> {
+    vec![Detector::Tunnel, Detector::Truck]
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Deserialize, Serialize, PartialOrd, Ord)]
+#[serde(rename_all = "lowercase")]
+pub enum Detector {
+    Tunnel,
+    Truck,
+}
+
+impl Detector {
+    pub fn name(self) -> &'static str {
+        match self {
+            Detector::Tunnel => "tunnel",
+            Detector::Truck => "truck",
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlotConfig {
+    pub width: u32,
+    pub height: u32,
+    pub font: PathBuf,
+}
+
+impl EvalConfig {
+    pub fn validate(&self) -> Result<()> {
+        let r = &self.run;
+        if r.frame_stride == 0 {
+            bail!("run.frame_stride must be at least 1");
+        }
+        if !(r.angle_max_age.is_finite() && r.angle_max_age > 0.0) {
+            bail!("run.angle_max_age must be a positive time in seconds");
+        }
+        if !(r.error_below.is_finite() && r.error_below > 0.0) {
+            bail!("run.error_below must be a positive distance");
+        }
+        if !(r.moving_speed.is_finite() && r.moving_speed >= 0.0) {
+            bail!("run.moving_speed must be >= 0 rad/s");
+        }
+        if self.variants.is_empty() {
+            bail!(
+                "at least one [[variants]] entry is needed (the first is the default configuration)"
+            );
+        }
+        for v in &self.variants {
+            for s in &v.set {
+                split_target(s).with_context(|| format!("variant {}", v.name))?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Which file an override targets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Target {
+    Sim,
+    Machine,
+    Tunnel,
+    Truck,
+}
+
+/// Splits `FILE:KEY=VALUE` into the target file and `KEY=VALUE`.
+pub fn split_target(spec: &str) -> Result<(Target, String)> {
+    let Some((file, rest)) = spec.split_once(':') else {
+        bail!(
+            "override `{spec}` must be FILE:KEY=VALUE with FILE one of sim, machine, tunnel, truck"
+        );
+    };
+    let t = match file.trim() {
+        "sim" => Target::Sim,
+        "machine" => Target::Machine,
+        "tunnel" => Target::Tunnel,
+        "truck" => Target::Truck,
+        other => bail!("unknown file `{other}` in `{spec}`: use sim, machine, tunnel or truck"),
+    };
+    if !rest.contains('=') {
+        bail!("override `{spec}` has no `=`");
+    }
+    Ok((t, rest.to_string()))
+}
+
+/// Overrides grouped by target file.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Overrides {
+    pub sim: Vec<String>,
+    pub machine: Vec<String>,
+    pub tunnel: Vec<String>,
+    pub truck: Vec<String>,
+}
+
+impl Overrides {
+    pub fn parse(specs: &[String]) -> Result<Self> {
+        let mut o = Overrides::default();
+        for s in specs {
+            let (t, kv) = split_target(s)?;
+            o.push(t, kv);
+        }
+        Ok(o)
+    }
+
+    pub fn push(&mut self, t: Target, kv: String) {
+        match t {
+            Target::Sim => self.sim.push(kv),
+            Target::Machine => self.machine.push(kv),
+            Target::Tunnel => self.tunnel.push(kv),
+            Target::Truck => self.truck.push(kv),
+        }
+    }
+}
+
+/// The text of every configuration file, read once; each run or variant parses it with its own
+/// overrides.
+#[derive(Debug, Clone)]
+pub struct Sources {
+    pub dir: PathBuf,
+    pub sim: (PathBuf, String),
+    pub machine: (PathBuf, String),
+    pub tunnel: Option<(PathBuf, String)>,
+    pub truck: Option<(PathBuf, String)>,
+}
+
+fn read(path: &Path) -> Result<String> {
+    std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))
+}
+
+impl Sources {
+    pub fn load(eval_path: &Path, files: &Files) -> Result<Self> {
+        let dir = eval_path
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_default();
+        let p = |f: &Path| {
+            if f.is_absolute() {
+                f.to_path_buf()
+            } else {
+                dir.join(f)
+            }
+        };
+        let sim = p(&files.sim);
+        let machine = p(&files.machine);
+        let tunnel = p(&files.tunnel_detector);
+        let truck = p(&files.truck_detector);
+        let opt = |path: PathBuf| -> Result<Option<(PathBuf, String)>> {
+            if path.is_file() {
+                Ok(Some((path.clone(), read(&path)?)))
+            } else {
+                tracing::warn!(
+                    "{} not found: using built-in detector defaults",
+                    path.display()
+                );
+                Ok(None)
+            }
+        };
+        Ok(Sources {
+            sim: (sim.clone(), read(&sim)?),
+            machine: (machine.clone(), read(&machine)?),
+            tunnel: opt(tunnel)?,
+            truck: opt(truck)?,
+            dir,
+        })
+    }
+
+    pub fn suite_path(&self, files: &Files) -> PathBuf {
+        if files.suite.is_absolute() {
+            files.suite.clone()
+        } else {
+            self.dir.join(&files.suite)
+        }
+    }
+}
+
+/// Parses TOML text into a table with overrides applied.
+pub fn table(text: &str, source: &str, overrides: &[String]) -> Result<toml::Table> {
+    lhd_app::config::load_str::<toml::Table>(text, source, overrides)
+}
+
+/// Deserialises one section (`key`) of a table.
+pub fn section<T: serde::de::DeserializeOwned>(
+    t: &toml::Table,
+    key: &str,
+    source: &str,
+) -> Result<Option<T>> {
+    match t.get(key) {
+        None => Ok(None),
+        Some(v) => T::deserialize(v.clone())
+            .map(Some)
+            .map_err(|e| anyhow::anyhow!("{source} [{key}]: {}", e.to_string().trim_end())),
+    }
+}

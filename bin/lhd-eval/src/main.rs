@@ -1,0 +1,480 @@
+//! `lhd-eval`: both detectors measured against the simulator's ground truth.
+//!
+//! - `lhd-eval [SCENARIO...]`: runs scenarios in-process (simulator, tunnel detector on every
+//!   LiDAR frame, truck detector on every inclinometer sample, every configured variant on the
+//!   same data) and reports per scenario and in total; no argument runs the shipped suite.
+//! - `lhd-eval sweep --param P --values A,B,C [SCENARIO...]`: one parameter over values.
+//! - `lhd-eval tooth-tip [--profile NAME...] [SCENARIO...]`: kinematics against the true tooth tip
+//!   under inclinometer profiles (ideal, shipped, realistic).
+//! - `lhd-eval log FILE`: scores the detector statuses recorded in an LCM log against the
+//!   `SIM_TRUTH` recorded with them.
+//!
+//! The definitions of missed, false alarm and latency are in `config/eval.toml`.
+
+mod config;
+mod engine;
+mod logeval;
+mod metrics;
+mod plot;
+mod report;
+mod suite;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use crate::config::{Detector, EvalConfig, Overrides, Sources, Target, split_target};
+use crate::engine::{RunOut, Variant, Work};
+use crate::suite::RunSpec;
+
+/// Measure the collision detectors against the simulator's ground truth.
+#[derive(Debug, Parser)]
+#[command(version, about, long_about = None, args_conflicts_with_subcommands = true)]
+struct Cli {
+    #[command(flatten)]
+    common: lhd_app::cli::CommonArgs,
+
+    #[command(subcommand)]
+    command: Option<Command>,
+
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run scenarios (the default command).
+    Run(RunArgs),
+    /// Sweep one parameter over values and compare misses, false alarms and errors.
+    Sweep(SweepArgs),
+    /// Tooth-tip error of the kinematics under inclinometer profiles.
+    ToothTip(ToothArgs),
+    /// Score the detector statuses recorded in an LCM log against its SIM_TRUTH.
+    Log(LogArgs),
+    /// Explain one instant of a scenario: truth and every tunnel variant's closest pair, in B.
+    Explain(ExplainArgs),
+}
+
+#[derive(Debug, Clone, Args)]
+struct ExplainArgs {
+    /// Scenario time, s.
+    #[arg(long)]
+    t: f64,
+    /// The scenario file.
+    scenario: PathBuf,
+}
+
+#[derive(Debug, Clone, Args, Default)]
+struct OutArgs {
+    /// Print JSON on stdout instead of the table.
+    #[arg(long)]
+    json: bool,
+
+    /// Also write the JSON report to this file.
+    #[arg(long, value_name = "FILE")]
+    out: Option<PathBuf>,
+
+    /// Write PNG plots into this folder.
+    #[arg(long, value_name = "DIR")]
+    plots: Option<PathBuf>,
+
+    /// Use only the first N runs of each Monte Carlo set.
+    #[arg(long, value_name = "N")]
+    mc_runs: Option<usize>,
+
+    /// Exit with status 1 when the default configuration misses a truth alarm.
+    #[arg(long)]
+    fail_on_miss: bool,
+
+    /// Override a simulator value (config/sim.toml) in every run, e.g.
+    /// `--sim-set lidar.dust_density=0`; repeatable.
+    #[arg(long = "sim-set", value_name = "KEY=VALUE")]
+    sim_set: Vec<String>,
+}
+
+#[derive(Debug, Clone, Args, Default)]
+struct RunArgs {
+    #[command(flatten)]
+    out: OutArgs,
+
+    /// Scenario, Monte Carlo or suite files (TOML). Default: the suite of config/eval.toml.
+    #[arg(value_name = "SCENARIO")]
+    scenarios: Vec<PathBuf>,
+}
+
+#[derive(Debug, Clone, Args)]
+struct SweepArgs {
+    /// Parameter: voxel_size, eps, min_pts, threshold, mode, truck_model, or FILE:KEY with FILE one
+    /// of sim, machine, tunnel, truck (e.g. tunnel:tunnel.max_range, sim:lidar.dust_density).
+    #[arg(long)]
+    param: String,
+
+    /// Comma-separated values (TOML values; bare words are strings).
+    #[arg(long, value_delimiter = ',', required = true)]
+    values: Vec<String>,
+
+    #[command(flatten)]
+    out: OutArgs,
+
+    /// Scenario, Monte Carlo or suite files. Default: the suite of config/eval.toml.
+    #[arg(value_name = "SCENARIO")]
+    scenarios: Vec<PathBuf>,
+}
+
+#[derive(Debug, Clone, Args)]
+struct ToothArgs {
+    /// Inclinometer profiles of config/eval.toml [sensor_profiles] (repeatable). Default: all.
+    #[arg(long)]
+    profile: Vec<String>,
+
+    #[command(flatten)]
+    out: OutArgs,
+
+    /// Scenario files. Default: the suite's named scenarios.
+    #[arg(value_name = "SCENARIO")]
+    scenarios: Vec<PathBuf>,
+}
+
+#[derive(Debug, Clone, Args)]
+struct LogArgs {
+    /// The LCM log file.
+    file: PathBuf,
+
+    #[command(flatten)]
+    out: OutArgs,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    lhd_app::init_tracing(cli.common.verbose);
+    match real_main(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("lhd-eval: error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// Everything loaded once.
+struct Ctx {
+    cfg: EvalConfig,
+    src: Sources,
+}
+
+fn real_main(cli: Cli) -> Result<ExitCode> {
+    let (cfg, path): (EvalConfig, PathBuf) = cli.common.load_config("eval.toml")?;
+    cfg.validate()?;
+    let src = Sources::load(&path, &cfg.files)?;
+    if cfg.run.threads > 0 {
+        // Ignore the error when a pool exists already (tests in one process).
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(cfg.run.threads)
+            .build_global();
+    }
+    let ctx = Ctx { cfg, src };
+    match cli.command {
+        None => cmd_run(&ctx, &cli.run),
+        Some(Command::Run(a)) => cmd_run(&ctx, &a),
+        Some(Command::Sweep(a)) => cmd_sweep(&ctx, &a),
+        Some(Command::ToothTip(a)) => cmd_tooth(&ctx, &a),
+        Some(Command::Explain(a)) => {
+            let specs = suite::load_any(&a.scenario, ctx.cfg.run.seed)?;
+            let spec = specs.first().context("no run in the file")?;
+            engine::explain(spec, &ctx.src, &build_variants(&ctx)?, &ctx.cfg, a.t)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Some(Command::Log(a)) => {
+            logeval::cmd_log(&ctx.cfg, &a.file, a.out.json, a.out.out.as_deref())
+        }
+    }
+}
+
+fn load_specs(ctx: &Ctx, files: &[PathBuf], mc_runs: Option<usize>) -> Result<Vec<RunSpec>> {
+    let files: Vec<PathBuf> = if files.is_empty() {
+        vec![ctx.src.suite_path(&ctx.cfg.files)]
+    } else {
+        files.to_vec()
+    };
+    let mut specs = Vec::new();
+    for f in &files {
+        specs.extend(suite::load_any(f, ctx.cfg.run.seed)?);
+    }
+    if let Some(n) = mc_runs {
+        let mut seen: std::collections::BTreeMap<String, usize> = Default::default();
+        specs.retain(|s| {
+            if s.group == "scenario" {
+                return true;
+            }
+            let c = seen.entry(s.group.clone()).or_default();
+            *c += 1;
+            *c <= n
+        });
+    }
+    if specs.is_empty() {
+        bail!("no runs to evaluate");
+    }
+    let mut names = std::collections::BTreeSet::new();
+    for s in &specs {
+        if !names.insert(s.name.clone()) {
+            bail!(
+                "two runs are named `{}`: scenario names must be unique",
+                s.name
+            );
+        }
+    }
+    Ok(specs)
+}
+
+fn build_variants(ctx: &Ctx) -> Result<Vec<Variant>> {
+    ctx.cfg
+        .variants
+        .iter()
+        .map(|v| {
+            let o = Overrides::parse(&v.set)?;
+            if !o.sim.is_empty() {
+                bail!(
+                    "variant {}: sim overrides belong in scenarios or sweeps, not variants",
+                    v.name
+                );
+            }
+            Variant::build(&v.name, &v.detectors, &o, &ctx.src)
+                .with_context(|| format!("variant {}", v.name))
+        })
+        .collect()
+}
+
+/// Runs every (spec, extra sim overrides) pair in parallel, with a progress bar.
+fn execute(
+    ctx: &Ctx,
+    jobs: &[(RunSpec, Vec<String>)],
+    variants: &[Variant],
+    work: Work,
+    what: &str,
+) -> Result<Vec<RunOut>> {
+    let pb = ProgressBar::new(jobs.len() as u64);
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{prefix} [{bar:40}] {pos}/{len} runs, {elapsed} elapsed, eta {eta} {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    pb.set_prefix(what.to_string());
+    let out: Vec<Result<RunOut>> = jobs
+        .par_iter()
+        .map(|(spec, extra)| {
+            let r = engine::run(spec, &ctx.src, extra, variants, &ctx.cfg, work);
+            pb.inc(1);
+            pb.set_message(spec.name.clone());
+            r
+        })
+        .collect();
+    pb.finish_and_clear();
+    out.into_iter().collect()
+}
+
+fn cmd_run(ctx: &Ctx, a: &RunArgs) -> Result<ExitCode> {
+    let specs = load_specs(ctx, &a.scenarios, a.out.mc_runs)?;
+    let variants = build_variants(ctx)?;
+    let jobs: Vec<(RunSpec, Vec<String>)> = specs
+        .into_iter()
+        .map(|s| (s, a.out.sim_set.clone()))
+        .collect();
+    let t0 = std::time::Instant::now();
+    let work = Work {
+        tunnel: true,
+        truck: true,
+        tooth: true,
+    };
+    let runs = execute(ctx, &jobs, &variants, work, "evaluating")?;
+    let rep = report::Report::new(&ctx.cfg, &variants, &runs, t0.elapsed().as_secs_f64());
+    emit(&a.out, &rep.to_json()?, || rep.print_table())?;
+    if let Some(dir) = &a.out.plots {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let font = plot::load_font(&ctx.cfg.plots.font)?;
+        for r in runs.iter().filter(|r| r.group == "scenario") {
+            let p = dir.join(format!("clearance_{}.png", r.name.replace('/', "_")));
+            plot::clearance_over_time(&p, r, &variants, &ctx.cfg.plots, font)?;
+            eprintln!("wrote {}", p.display());
+        }
+    }
+    Ok(if a.out.fail_on_miss && rep.default_missed() > 0 {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+fn emit(o: &OutArgs, json: &serde_json::Value, table: impl FnOnce()) -> Result<()> {
+    let text = serde_json::to_string_pretty(json)?;
+    if let Some(p) = &o.out {
+        if let Some(d) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
+        }
+        std::fs::write(p, format!("{text}\n"))
+            .with_context(|| format!("cannot write {}", p.display()))?;
+        eprintln!("wrote {}", p.display());
+    }
+    if o.json {
+        println!("{text}");
+    } else {
+        table();
+    }
+    Ok(())
+}
+
+/// `alias` -> `FILE:KEY`.
+fn resolve_param(p: &str) -> String {
+    match p {
+        "voxel_size" | "voxel_leaf" => "tunnel:tunnel.voxel_leaf",
+        "eps" => "tunnel:tunnel.dbscan.eps",
+        "min_pts" => "tunnel:tunnel.dbscan.min_pts",
+        "threshold" => "tunnel:tunnel.thresholds.collision",
+        "mode" | "segmentation" => "tunnel:tunnel.mode",
+        "truck_model" => "machine:truck.model",
+        other => other,
+    }
+    .to_string()
+}
+
+fn cmd_sweep(ctx: &Ctx, a: &SweepArgs) -> Result<ExitCode> {
+    let param = resolve_param(&a.param);
+    let (target, _) = split_target(&format!("{param}=0")).context("--param")?;
+    let specs = load_specs(ctx, &a.scenarios, a.out.mc_runs)?;
+    let base = ctx.cfg.variants.first().context("no default variant")?;
+    let base_o = Overrides::parse(&base.set)?;
+    let detectors: Vec<Detector> = match target {
+        Target::Tunnel => vec![Detector::Tunnel],
+        Target::Truck => vec![Detector::Truck],
+        Target::Machine | Target::Sim => vec![Detector::Tunnel, Detector::Truck],
+    };
+    let t0 = std::time::Instant::now();
+    let mut points = Vec::new();
+    if target == Target::Sim {
+        // Each value changes the world: separate runs, the default detectors.
+        let v = Variant::build("default", &detectors, &base_o, &ctx.src)?;
+        let key = param
+            .split_once(':')
+            .map(|x| x.1)
+            .unwrap_or(&param)
+            .to_string();
+        for val in &a.values {
+            let jobs: Vec<(RunSpec, Vec<String>)> = specs
+                .iter()
+                .map(|s| {
+                    let mut set = a.out.sim_set.clone();
+                    set.push(format!("{key}={val}"));
+                    (s.clone(), set)
+                })
+                .collect();
+            let runs = execute(
+                ctx,
+                &jobs,
+                std::slice::from_ref(&v),
+                work_all(),
+                &format!("{param}={val}"),
+            )?;
+            points.push(report::SweepPoint::new(val, &runs, 0, &ctx.cfg));
+        }
+    } else {
+        let mut variants = Vec::new();
+        for val in &a.values {
+            let mut o = base_o.clone();
+            let (t, kv) = split_target(&format!("{param}={val}"))?;
+            o.push(t, kv);
+            variants.push(
+                Variant::build(&format!("{param}={val}"), &detectors, &o, &ctx.src)
+                    .with_context(|| format!("{param}={val}"))?,
+            );
+        }
+        let jobs: Vec<(RunSpec, Vec<String>)> = specs
+            .iter()
+            .map(|s| (s.clone(), a.out.sim_set.clone()))
+            .collect();
+        let runs = execute(ctx, &jobs, &variants, work_all(), &format!("sweep {param}"))?;
+        for (i, val) in a.values.iter().enumerate() {
+            points.push(report::SweepPoint::new(val, &runs, i, &ctx.cfg));
+        }
+    }
+    let sweep = report::Sweep {
+        param: param.clone(),
+        points,
+        runs: specs.len(),
+        wall_s: t0.elapsed().as_secs_f64(),
+    };
+    emit(&a.out, &serde_json::to_value(&sweep)?, || {
+        sweep.print_table()
+    })?;
+    if let Some(dir) = &a.out.plots {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let font = plot::load_font(&ctx.cfg.plots.font)?;
+        let name = param.replace([':', '.'], "_");
+        let p = dir.join(format!("sweep_{name}.png"));
+        plot::sweep(&p, &sweep, &ctx.cfg.plots, font)?;
+        eprintln!("wrote {}", p.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn work_all() -> Work {
+    Work {
+        tunnel: true,
+        truck: true,
+        tooth: false,
+    }
+}
+
+fn cmd_tooth(ctx: &Ctx, a: &ToothArgs) -> Result<ExitCode> {
+    let mut specs = load_specs(ctx, &a.scenarios, Some(0))?;
+    if a.scenarios.is_empty() {
+        specs.retain(|s| s.group == "scenario");
+    }
+    let profiles: Vec<String> = if a.profile.is_empty() {
+        ["ideal", "shipped", "realistic"]
+            .iter()
+            .filter(|p| ctx.cfg.sensor_profiles.contains_key(**p))
+            .map(|p| p.to_string())
+            .collect()
+    } else {
+        a.profile.clone()
+    };
+    let base = ctx.cfg.variants.first().context("no default variant")?;
+    let v = Variant::build(
+        "default",
+        &[Detector::Tunnel],
+        &Overrides::parse(&base.set)?,
+        &ctx.src,
+    )?;
+    let mut rows = Vec::new();
+    for p in &profiles {
+        let set = ctx
+            .cfg
+            .sensor_profiles
+            .get(p)
+            .with_context(|| format!("no sensor profile `{p}` in [sensor_profiles]"))?;
+        let o = Overrides::parse(set)?;
+        let jobs: Vec<(RunSpec, Vec<String>)> = specs
+            .iter()
+            .map(|s| {
+                let mut set = a.out.sim_set.clone();
+                set.extend(o.sim.iter().cloned());
+                (s.clone(), set)
+            })
+            .collect();
+        let work = Work {
+            tunnel: false,
+            truck: false,
+            tooth: true,
+        };
+        let runs = execute(ctx, &jobs, std::slice::from_ref(&v), work, p)?;
+        rows.push(report::ToothProfile::new(p, set, &runs));
+    }
+    let out = serde_json::json!({ "tool": "lhd-eval tooth-tip", "profiles": rows,
+        "paper": { "mean_cm": 1.41, "min_cm": 0.0, "max_cm": 2.52 } });
+    emit(&a.out, &out, || report::print_tooth(&rows))?;
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,265 @@
+//! `lhd-eval` end to end: short in-process runs of a wall strike and of a clear pass, their JSON
+//! checked against the truth they must reflect.
+
+use std::path::Path;
+use std::process::Command;
+
+use serde_json::Value;
+
+/// A 2 s piece of the wall strike: the bucket's front-left corner swings into the rough left wall.
+const STRIKE: &str = r#"
+name = "short_strike"
+interpolation = "smoothstep"
+[[keyframes]]
+t = 0.0
+x = -1.0
+y = 0.55
+yaw = 0.07
+[[keyframes]]
+t = 1.0
+x = 0.0
+yaw = 0.12
+[[keyframes]]
+t = 2.0
+x = 1.0
+yaw = 0.07
+"#;
+
+/// 1 s on the centre line with the boom level: about a metre from every wall.
+const CLEAR: &str = r#"
+name = "short_clear"
+[[keyframes]]
+t = 0.0
+x = 0.0
+y = 0.0
+q1 = 0.0
+q2 = 0.0
+[[keyframes]]
+t = 1.0
+x = 0.5
+"#;
+
+fn eval(dir: &Path, args: &[&str]) -> Value {
+    let out = Command::new(lhd_system_tests::bin("lhd-eval"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("run lhd-eval");
+    assert!(
+        out.status.success(),
+        "lhd-eval {args:?} failed: {}\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        String::from_utf8_lossy(&out.stdout)
+    );
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "lhd-eval --json printed no JSON ({e}): {}",
+            String::from_utf8_lossy(&out.stdout)
+        )
+    })
+}
+
+fn run<'a>(rep: &'a Value, name: &str) -> &'a Value {
+    rep["runs"]
+        .as_array()
+        .expect("runs array")
+        .iter()
+        .find(|r| r["name"] == name)
+        .unwrap_or_else(|| panic!("no run {name} in {rep}"))
+}
+
+fn det<'a>(run: &'a Value, variant: &str, detector: &str) -> &'a Value {
+    run["detectors"]
+        .as_array()
+        .expect("detectors array")
+        .iter()
+        .find(|d| d["variant"] == variant && d["detector"] == detector)
+        .unwrap_or_else(|| panic!("no {variant}/{detector} in {run}"))
+}
+
+fn n(v: &Value, key: &str) -> u64 {
+    v[key]
+        .as_u64()
+        .unwrap_or_else(|| panic!("{key} is not a count in {v}"))
+}
+
+#[test]
+fn strike_is_caught_and_clear_pass_raises_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("strike.toml"), STRIKE).unwrap();
+    std::fs::write(dir.path().join("clear.toml"), CLEAR).unwrap();
+    // Clean air: dust next to the bucket is a known source of false alarms of the kinematic
+    // segmentation (measured by the suite); this test checks the accounting, not the dust.
+    let rep = eval(
+        dir.path(),
+        &[
+            "--json",
+            "--out",
+            "report.json",
+            "--sim-set",
+            "lidar.dust_density=0.0",
+            "strike.toml",
+            "clear.toml",
+        ],
+    );
+    // --out wrote the same report.
+    let saved: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap())
+            .unwrap();
+    assert_eq!(saved["runs"], rep["runs"]);
+
+    // The documented fields, for every detector row.
+    for r in rep["runs"].as_array().unwrap() {
+        for key in [
+            "name",
+            "group",
+            "seed",
+            "duration_s",
+            "tooth_tip",
+            "detectors",
+        ] {
+            assert!(!r[key].is_null(), "run lacks {key}: {r}");
+        }
+        for d in r["detectors"].as_array().unwrap() {
+            for key in [
+                "frames",
+                "truth_alarm_frames",
+                "flagged",
+                "missed",
+                "fault_in_alarm",
+                "false_alarms",
+                "warnings",
+                "faults",
+                "alarm_episodes",
+                "caught_episodes",
+            ] {
+                n(d, key);
+            }
+            assert!(d["false_alarm_rate"].is_f64(), "{d}");
+            for key in ["mean", "p95_abs", "max_abs", "n"] {
+                assert!(
+                    d["clearance_error"].get(key).is_some(),
+                    "clearance_error lacks {key}: {d}"
+                );
+            }
+            assert!(d.get("latency_max").is_some());
+            // The counts are consistent with their definitions.
+            assert_eq!(
+                n(d, "truth_alarm_frames"),
+                n(d, "flagged") + n(d, "missed") + n(d, "fault_in_alarm"),
+                "{d}"
+            );
+        }
+    }
+    assert!(
+        rep["groups"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|g| g["group"] == "all")
+    );
+
+    // The strike: the truth says collision, and the default tunnel detector raises COLLISION
+    // during it. It does not flag every truth-alarm frame: near the start of the strike the rock
+    // beside the bucket's lower front corner is hidden from the LiDAR by the bucket's own side
+    // plate, and the detector measures the nearest rock it can see (see the README's results);
+    // the report must show those misses, with their true clearances.
+    let strike = run(&rep, "short_strike");
+    let tunnel = det(strike, "default", "tunnel");
+    assert_eq!(n(tunnel, "frames"), 21, "2 s at 10 Hz, both ends: {tunnel}");
+    assert!(
+        n(tunnel, "truth_alarm_frames") >= 5,
+        "the strike must put the truth below the threshold: {tunnel}"
+    );
+    assert!(n(tunnel, "flagged") >= 1, "{tunnel}");
+    assert!(n(tunnel, "alarm_episodes") >= 1);
+    assert_eq!(
+        n(tunnel, "caught_episodes"),
+        n(tunnel, "alarm_episodes"),
+        "an alarm episode went unnoticed: {tunnel}"
+    );
+    assert!(tunnel["latency_max"].as_f64().unwrap() <= 1.0, "{tunnel}");
+    assert!(
+        tunnel["min_truth"].as_f64().unwrap() < 0.0,
+        "a strike penetrates: {tunnel}"
+    );
+    assert_eq!(n(tunnel, "false_alarms"), 0, "{tunnel}");
+    // Missed frames are listed with their truth.
+    let examples = tunnel["missed_examples"].as_array().unwrap();
+    assert_eq!(examples.len() as u64, n(tunnel, "missed").min(10));
+    // The tooth tip from the kinematics is close to the truth (the shipped sensors: 0.05 deg).
+    let tip = &strike["tooth_tip"]["all"];
+    assert!(n(tip, "n") > 90, "{tip}");
+    assert!(
+        tip["max"].as_f64().unwrap() < 0.05,
+        "tooth-tip error above 5 cm: {tip}"
+    );
+
+    // The clear pass: no truth alarm, no false alarm, no fault from the default configuration.
+    let clear = run(&rep, "short_clear");
+    for d in ["tunnel", "truck"] {
+        let s = det(clear, "default", d);
+        assert!(n(s, "frames") > 0, "{s}");
+        assert_eq!(n(s, "truth_alarm_frames"), 0, "{s}");
+        assert_eq!(n(s, "false_alarms"), 0, "{s}");
+        assert_eq!(n(s, "faults"), 0, "{s}");
+    }
+    // The truck detector judged every 50 Hz sample.
+    assert_eq!(n(det(clear, "default", "truck"), "frames"), 51);
+}
+
+#[test]
+fn bad_scenario_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("bad.toml"),
+        "name = \"bad\"\nkeyframes = []\n",
+    )
+    .unwrap();
+    let out = Command::new(lhd_system_tests::bin("lhd-eval"))
+        .args(["--json", "bad.toml"])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("no keyframes"), "{err}");
+}
+
+/// A sweep of the clearance margin over the strike: subtracting a margin from the measured
+/// clearance can only turn WARNINGs into COLLISIONs, so misses must not grow, and a margin as
+/// large as the occlusion error removes them.
+#[test]
+fn sweep_reports_each_value() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("strike.toml"), STRIKE).unwrap();
+    let rep = eval(
+        dir.path(),
+        &[
+            "sweep",
+            "--param",
+            "tunnel:tunnel.distance.margin",
+            "--values",
+            "0.0,0.3",
+            "--json",
+            "--sim-set",
+            "lidar.dust_density=0.0",
+            "strike.toml",
+        ],
+    );
+    assert_eq!(rep["param"], "tunnel:tunnel.distance.margin");
+    let points = rep["points"].as_array().unwrap();
+    assert_eq!(points.len(), 2);
+    let missed = |i: usize| {
+        let d = &points[i]["detectors"][0];
+        assert_eq!(d["detector"], "tunnel");
+        assert!(n(d, "truth_alarm_frames") >= 5, "{d}");
+        n(d, "missed")
+    };
+    assert!(missed(1) <= missed(0));
+    assert!(
+        missed(0) > 0,
+        "the default margin misses the start of the strike"
+    );
+    assert_eq!(missed(1), 0, "a 0.3 m margin covers the occlusion");
+}
