@@ -3,7 +3,8 @@
 //! - our base hash equals the one `lcm-gen -c` writes into its `.c` file, and our fingerprint
 //!   equals what the C code computes at run time;
 //! - random messages encoded by our code, decoded by the C code and encoded again by the C code
-//!   come back byte for byte, and our decoder turns the C bytes back into equal values.
+//!   come back byte for byte, and our decoder turns the C bytes back into equal values;
+//! - the same holds for the Python code `lcm-gen -p` generates.
 //!
 //! The C side is a harness generated here, compiled with gcc against the `lcm-gen -c` output
 //! and `pkg-config --cflags --libs lcm`.
@@ -201,6 +202,134 @@ int main(int argc, char **argv) {
     exe
 }
 
+/// Corpus types not checked against Python (they are against C), because of bugs in lcm-gen
+/// 1.3.1's Python back end: hexadecimal and octal array sizes (`struct.pack('>0x4h', ...)`,
+/// `buf.read(0)`: `lengths_t`), and boolean arrays decoded to a `map` object that cannot be
+/// encoded again under Python 3 (`all_prims_t`, `grid_t`, and `ref_t`, which holds both).
+const PY_SKIP: &[&str] = &[
+    "corpus.lengths_t",
+    "corpus.all_prims_t",
+    "corpus.grid_t",
+    "corpus.two.ref_t",
+];
+
+/// Decodes each record with the class `lcm-gen -p` made for it and encodes it again.
+const PY_HARNESS: &str = r#"
+import importlib, os, struct, sys
+sys.path.insert(0, sys.argv[1])
+classes = []
+for name in sys.argv[4:]:
+    pkg, short = name.rsplit(".", 1)
+    classes.append(getattr(importlib.import_module(pkg), short))
+data = open(sys.argv[2], "rb").read()
+out = open(sys.argv[3], "wb")
+pos = 0
+skip = set(os.environ.get("PY_SKIP", "").split(","))
+while pos < len(data):
+    t, n = struct.unpack(">II", data[pos:pos + 8])
+    msg = data[pos + 8:pos + 8 + n]
+    pos += 8 + n
+    if sys.argv[4 + t] in skip:
+        out.write(struct.pack(">i", -2))
+        continue
+    try:
+        enc = classes[t].decode(msg).encode()
+        out.write(struct.pack(">i", len(enc)) + enc)
+    except Exception as e:
+        sys.stderr.write("%s: %r\n" % (sys.argv[4 + t], e))
+        out.write(struct.pack(">i", -1))
+out.close()
+"#;
+
+/// lcm-gen 1.3.1's Python back end copies octal numbers as written (`OCT = 017`,
+/// `range(010)`), which Python 3 rejects; rewrite them as `0o17` so the corpus (which has octal
+/// constants and sizes) imports.
+fn patch_python_octal(dir: &Path) {
+    fn fix(text: &str) -> String {
+        let chars: Vec<char> = text.chars().collect();
+        let mut out = String::with_capacity(text.len());
+        let mut i = 0;
+        while i < chars.len() {
+            let c = chars[i];
+            let starts_token = i == 0
+                || !(chars[i - 1].is_alphanumeric() || chars[i - 1] == '_' || chars[i - 1] == '.');
+            if c == '0' && starts_token {
+                let mut j = i + 1;
+                while j < chars.len() && chars[j].is_ascii_digit() {
+                    j += 1;
+                }
+                let ends_token = j == chars.len()
+                    || !(chars[j].is_alphanumeric() || chars[j] == '_' || chars[j] == '.');
+                if j > i + 1 && ends_token && chars[i + 1..j].iter().all(|d| d.is_digit(8)) {
+                    out.push_str("0o");
+                    out.extend(&chars[i + 1..j]);
+                    i = j;
+                    continue;
+                }
+            }
+            out.push(c);
+            i += 1;
+        }
+        out
+    }
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for entry in std::fs::read_dir(&d).expect("python dir") {
+            let path = entry.expect("entry").path();
+            if path.is_dir() {
+                stack.push(path);
+            } else if path.extension().is_some_and(|x| x == "py") {
+                let text = std::fs::read_to_string(&path).expect("read .py");
+                let fixed = fix(&text);
+                if fixed != text {
+                    std::fs::write(&path, fixed).expect("write .py");
+                }
+            }
+        }
+    }
+}
+
+/// Checks an oracle's output: for every message we sent, its re-encoding is our bytes, and we
+/// decode its bytes to the value we encoded.
+/// Types in `skipped` must be reported as skipped (-2).
+fn check_round_trips(
+    oracle: &str,
+    output: &[u8],
+    sent: &[(usize, Vec<u8>)],
+    entries: &[Entry],
+    skipped: &[&str],
+) {
+    let mut pos = 0;
+    for (k, (i, ours)) in sent.iter().enumerate() {
+        let e = &entries[*i];
+        let r = be32(&output[pos..]).cast_signed();
+        pos += 4;
+        if skipped.contains(&e.type_name) {
+            assert_eq!(r, -2, "{oracle} was to skip {}", e.type_name);
+            continue;
+        }
+        assert!(
+            r > 0,
+            "message {k} of {}: {oracle} failed with {r} on our bytes",
+            e.type_name
+        );
+        let theirs = &output[pos..pos + r.cast_unsigned() as usize];
+        pos += theirs.len();
+        assert_eq!(
+            theirs,
+            &ours[..],
+            "message {k} of {}: {oracle} re-encoding differs",
+            e.type_name
+        );
+        assert!(
+            (e.same_value)(ours, theirs).expect("decodes"),
+            "message {k} of {}",
+            e.type_name
+        );
+    }
+    assert_eq!(pos, output.len(), "{oracle} wrote more than expected");
+}
+
 fn be32(b: &[u8]) -> u32 {
     u32::from_be_bytes([b[0], b[1], b[2], b[3]])
 }
@@ -280,34 +409,51 @@ fn fingerprints_and_encodings_match_lcm_gen_c() {
             sent.push((i, bytes));
         }
     }
-    let (inp, outp) = (dir.join("in.bin"), dir.join("out.bin"));
+    let inp = dir.join("in.bin");
     std::fs::write(&inp, &input).expect("write input");
-    run(Command::new(&harness).arg(&inp).arg(&outp));
-    let output = std::fs::read(&outp).expect("harness output");
-    let mut pos = 0;
-    for (k, (i, ours)) in sent.iter().enumerate() {
-        let e = &entries[*i];
-        let r = be32(&output[pos..]).cast_signed();
-        pos += 4;
-        assert!(
-            r > 0,
-            "message {k} of {}: C harness failed with {r} on our bytes",
-            e.type_name
-        );
-        let theirs = &output[pos..pos + r.cast_unsigned() as usize];
-        pos += theirs.len();
-        assert_eq!(
-            theirs,
-            &ours[..],
-            "message {k} of {}: C re-encoding differs",
-            e.type_name
-        );
-        assert!(
-            (e.same_value)(ours, theirs).expect("decodes"),
-            "message {k} of {}",
-            e.type_name
-        );
-    }
-    assert_eq!(pos, output.len());
+    let c_out = dir.join("c_out.bin");
+    run(Command::new(&harness).arg(&inp).arg(&c_out));
+    check_round_trips(
+        "C",
+        &std::fs::read(&c_out).expect("C output"),
+        &sent,
+        &entries,
+        &[],
+    );
+
+    // 4. The same messages through the Python code `lcm-gen -p` generates (except the types in
+    //    PY_SKIP, which that back end gets wrong).
+    let py_dir = dir.join("py");
+    run(Command::new("lcm-gen")
+        .arg("-p")
+        .arg("--ppath")
+        .arg(&py_dir)
+        .args(lcm_files()));
+    patch_python_octal(&py_dir);
+    let names: Vec<&str> = entries.iter().map(|e| e.type_name).collect();
+    let py_out = dir.join("py_out.bin");
+    let py = Command::new("python3")
+        .arg("-c")
+        .env("PY_SKIP", PY_SKIP.join(","))
+        .arg(PY_HARNESS)
+        .arg(&py_dir)
+        .arg(&inp)
+        .arg(&py_out)
+        .args(&names)
+        .output()
+        .expect("run python3");
+    let py_err = String::from_utf8_lossy(&py.stderr);
+    assert!(
+        py.status.success() && py_err.is_empty(),
+        "Python harness: {}\n{py_err}",
+        py.status
+    );
+    check_round_trips(
+        "Python",
+        &std::fs::read(&py_out).expect("Python output"),
+        &sent,
+        &entries,
+        PY_SKIP,
+    );
     assert_eq!(sent.len(), entries.len() * PER_TYPE);
 }
