@@ -20,7 +20,7 @@ pub mod truck;
 
 pub use obb::{AabbConfig, Obb};
 pub use sat::{
-    EDGE_PARALLEL_TOLERANCE, SatAxis, SatResult, sat_obb_obb, sat_obb_obb_with_tolerance,
+    EDGE_PARALLEL_TOLERANCE, SatAxis, SatFrame, SatResult, sat_obb_obb, sat_obb_obb_with_tolerance,
 };
 
 /// The float type of all geometry.

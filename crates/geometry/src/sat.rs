@@ -46,9 +46,10 @@ pub struct SatResult {
 }
 
 impl SatResult {
-    /// True when the boxes overlap or touch (`value <= 0`).
+    /// True when the boxes overlap or touch (`value <= 0`), and for a NaN value (boxes with
+    /// NaN coordinates): unknown is never reported as separated.
     pub fn intersects(&self) -> bool {
-        self.value <= 0.0
+        !(self.value > 0.0)
     }
 }
 
@@ -72,76 +73,120 @@ pub fn sat_obb_obb(a: &Obb, b: &Obb) -> SatResult {
 /// SAT between two oriented boxes; edge-edge axes shorter than `parallel_tolerance` (before
 /// normalisation) are skipped.
 pub fn sat_obb_obb_with_tolerance(a: &Obb, b: &Obb, parallel_tolerance: Real) -> SatResult {
-    let ea = a.half_extents;
-    let eb = b.half_extents;
-    // r[(i, j)] = A_i . B_j; everything below is in A's frame.
-    let r = a.axes.tr_mul(&b.axes);
-    let t = a.axes.tr_mul(&(b.centre - a.centre));
-    let abs = r.abs();
+    SatFrame::new(a, &b.axes, parallel_tolerance).eval(a, b)
+}
 
-    let mut best = Real::NEG_INFINITY;
-    let mut best_axis = Vector3::x(); // in A's frame, unit, sign applied
-    let mut best_kind = SatAxis::FaceA(0);
-    let mut skipped = 0u8;
+/// The part of the SAT that depends only on the two boxes' orientations: the rotation between
+/// them and the edge-edge axes' lengths. One frame serves every second box with the same axes
+/// (all parts of one truck), so each further box costs only the projections.
+#[derive(Debug, Clone, Copy)]
+pub struct SatFrame {
+    r: [[Real; 3]; 3],
+    abs: [[Real; 3]; 3],
+    /// 1 / |A_i x B_j|, or 0 for a skipped (nearly parallel) pair.
+    inv_norm: [[Real; 3]; 3],
+    skipped: u8,
+}
 
-    for i in 0..3 {
-        let rb = eb.x * abs[(i, 0)] + eb.y * abs[(i, 1)] + eb.z * abs[(i, 2)];
-        let s = t[i].abs() - (ea[i] + rb);
-        if s > best {
-            best = s;
-            let mut l = Vector3::zeros();
-            l[i] = if t[i] < 0.0 { -1.0 } else { 1.0 };
-            best_axis = l;
-            best_kind = SatAxis::FaceA(i as u8);
+impl SatFrame {
+    /// The frame for box `a` against boxes with axes `b_axes`.
+    #[inline]
+    pub fn new(a: &Obb, b_axes: &nalgebra::Matrix3<Real>, parallel_tolerance: Real) -> SatFrame {
+        let am = &a.axes;
+        let mut r = [[0.0; 3]; 3];
+        let mut abs = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                let v = am[(0, i)] * b_axes[(0, j)]
+                    + am[(1, i)] * b_axes[(1, j)]
+                    + am[(2, i)] * b_axes[(2, j)];
+                r[i][j] = v;
+                abs[i][j] = v.abs();
+            }
+        }
+        let mut inv_norm = [[0.0; 3]; 3];
+        let mut skipped = 0;
+        for i in 0..3 {
+            let (i1, i2) = ((i + 1) % 3, (i + 2) % 3);
+            for j in 0..3 {
+                let norm = (r[i2][j] * r[i2][j] + r[i1][j] * r[i1][j]).sqrt();
+                if norm < parallel_tolerance {
+                    skipped += 1;
+                } else {
+                    inv_norm[i][j] = 1.0 / norm;
+                }
+            }
+        }
+        SatFrame {
+            r,
+            abs,
+            inv_norm,
+            skipped,
         }
     }
-    for j in 0..3 {
-        let tj = t.x * r[(0, j)] + t.y * r[(1, j)] + t.z * r[(2, j)];
-        let ra = ea.x * abs[(0, j)] + ea.y * abs[(1, j)] + ea.z * abs[(2, j)];
-        let s = tj.abs() - (ra + eb[j]);
-        if s > best {
-            best = s;
-            let c = r.column(j);
-            best_axis = if tj < 0.0 {
-                -c.into_owned()
-            } else {
-                c.into_owned()
-            };
-            best_kind = SatAxis::FaceB(j as u8);
+
+    /// The SAT of `a` (the box the frame was made for) against `b` (with the frame's axes).
+    #[inline]
+    pub fn eval(&self, a: &Obb, b: &Obb) -> SatResult {
+        let (r, abs) = (&self.r, &self.abs);
+        let ea = [a.half_extents.x, a.half_extents.y, a.half_extents.z];
+        let eb = [b.half_extents.x, b.half_extents.y, b.half_extents.z];
+        let am = &a.axes;
+        let d = b.centre - a.centre;
+        let mut t = [0.0; 3];
+        for (i, ti) in t.iter_mut().enumerate() {
+            *ti = am[(0, i)] * d.x + am[(1, i)] * d.y + am[(2, i)] * d.z;
         }
-    }
-    for i in 0..3 {
-        let (i1, i2) = ((i + 1) % 3, (i + 2) % 3);
+        let mut s = [0.0; 15];
+        for i in 0..3 {
+            let rb = eb[0] * abs[i][0] + eb[1] * abs[i][1] + eb[2] * abs[i][2];
+            s[i] = t[i].abs() - (ea[i] + rb);
+        }
+        let mut tb = [0.0; 3];
         for j in 0..3 {
-            let (j1, j2) = ((j + 1) % 3, (j + 2) % 3);
-            // L = A_i x B_j; in A's frame L[i] = 0, L[i1] = -r[i2][j], L[i2] = r[i1][j].
-            let l1 = -r[(i2, j)];
-            let l2 = r[(i1, j)];
-            let norm = (l1 * l1 + l2 * l2).sqrt();
-            if norm < parallel_tolerance {
-                skipped += 1;
-                continue;
-            }
-            let dist = t[i1] * l1 + t[i2] * l2;
-            let ra = ea[i1] * abs[(i2, j)] + ea[i2] * abs[(i1, j)];
-            let rb = eb[j1] * abs[(i, j2)] + eb[j2] * abs[(i, j1)];
-            let s = (dist.abs() - ra - rb) / norm;
-            if s > best {
-                best = s;
-                let sign = if dist < 0.0 { -1.0 } else { 1.0 } / norm;
-                let mut l = Vector3::zeros();
-                l[i1] = l1 * sign;
-                l[i2] = l2 * sign;
-                best_axis = l;
-                best_kind = SatAxis::EdgeEdge(i as u8, j as u8);
+            tb[j] = t[0] * r[0][j] + t[1] * r[1][j] + t[2] * r[2][j];
+            let ra = ea[0] * abs[0][j] + ea[1] * abs[1][j] + ea[2] * abs[2][j];
+            s[3 + j] = tb[j].abs() - (ra + eb[j]);
+        }
+        for i in 0..3 {
+            let (i1, i2) = ((i + 1) % 3, (i + 2) % 3);
+            for j in 0..3 {
+                let (j1, j2) = ((j + 1) % 3, (j + 2) % 3);
+                // L = A_i x B_j; in A's frame L[i] = 0, L[i1] = -r[i2][j], L[i2] = r[i1][j].
+                let dist = t[i2] * r[i1][j] - t[i1] * r[i2][j];
+                let ra = ea[i1] * abs[i2][j] + ea[i2] * abs[i1][j];
+                let rb = eb[j1] * abs[i][j2] + eb[j2] * abs[i][j1];
+                let inv = self.inv_norm[i][j];
+                s[6 + 3 * i + j] = if inv == 0.0 {
+                    Real::NEG_INFINITY
+                } else {
+                    (dist.abs() - ra - rb) * inv
+                };
             }
         }
-    }
-    SatResult {
-        value: best,
-        axis: a.axes * best_axis,
-        kind: best_kind,
-        skipped,
+        let mut best = 0;
+        for k in 1..15 {
+            if s[k] > s[best] {
+                best = k;
+            }
+        }
+        let sign = |v: Real| if v < 0.0 { -1.0 } else { 1.0 };
+        let (axis, kind) = if best < 3 {
+            (am.column(best) * sign(t[best]), SatAxis::FaceA(best as u8))
+        } else if best < 6 {
+            let j = best - 3;
+            (b.axes.column(j) * sign(tb[j]), SatAxis::FaceB(j as u8))
+        } else {
+            let (i, j) = ((best - 6) / 3, (best - 6) % 3);
+            let l = am.column(i).cross(&b.axes.column(j)).normalize();
+            (l * sign(l.dot(&d)), SatAxis::EdgeEdge(i as u8, j as u8))
+        };
+        SatResult {
+            value: s[best],
+            axis,
+            kind,
+            skipped: self.skipped,
+        }
     }
 }
 

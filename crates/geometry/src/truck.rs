@@ -9,7 +9,9 @@
 use nalgebra::Isometry3;
 use serde::Deserialize;
 
-use crate::{AabbConfig, GeometryError, Obb, SatResult, sat_obb_obb};
+use crate::{
+    AabbConfig, EDGE_PARALLEL_TOLERANCE, GeometryError, Obb, SatFrame, SatResult, sat_obb_obb,
+};
 
 /// Which truck model to test against.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -222,11 +224,20 @@ impl TruckModel {
 /// assert_eq!(i, 1);
 /// assert!((r.value - 0.5).abs() < 1e-12);
 /// ```
+///
+/// Parts that share the first part's axes (every part of one truck does: they are axis aligned
+/// in T) share one [`SatFrame`]: the rotation between the boxes is computed once.
 #[inline]
 pub fn sat_against_parts(bucket: &Obb, parts: &[Obb]) -> Option<(usize, SatResult)> {
+    let first = parts.first()?;
+    let frame = SatFrame::new(bucket, &first.axes, EDGE_PARALLEL_TOLERANCE);
     let mut best: Option<(usize, SatResult)> = None;
     for (i, p) in parts.iter().enumerate() {
-        let r = sat_obb_obb(bucket, p);
+        let r = if p.axes == first.axes {
+            frame.eval(bucket, p)
+        } else {
+            sat_obb_obb(bucket, p)
+        };
         if best.is_none_or(|(_, b)| r.value < b.value) {
             best = Some((i, r));
         }
@@ -309,6 +320,52 @@ mod tests {
             corners(&naive.parts()[0].local),
             ([0.0, -1.5, 0.4], [5.7, 1.5, 3.1])
         );
+    }
+
+    #[test]
+    fn shared_frame_equals_per_pair_sat() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let m = TruckModel::from_config(&default_config()).unwrap();
+        let mut boxes = Vec::new();
+        for _ in 0..2000 {
+            let t = Isometry3::new(
+                Vector3::new(
+                    rng.random_range(-5.0..5.0),
+                    rng.random_range(-5.0..5.0),
+                    rng.random_range(-2.0..2.0),
+                ),
+                Vector3::new(
+                    rng.random_range(-0.3..0.3),
+                    rng.random_range(-0.3..0.3),
+                    rng.random_range(-3.2..3.2),
+                ),
+            );
+            m.boxes_in(&t, &mut boxes);
+            let bucket = Obb::new(
+                &Isometry3::new(
+                    Vector3::new(
+                        rng.random_range(0.0..4.0),
+                        rng.random_range(-2.0..2.0),
+                        rng.random_range(1.0..4.0),
+                    ),
+                    Vector3::y() * rng.random_range(-2.0..2.0),
+                ),
+                Vector3::new(0.95, 1.5, 0.675),
+            );
+            let (i, r) = sat_against_parts(&bucket, &boxes).unwrap();
+            let mut best = f64::INFINITY;
+            let mut bi = 0;
+            for (k, b) in boxes.iter().enumerate() {
+                let v = crate::sat_obb_obb(&bucket, b).value;
+                if v < best {
+                    best = v;
+                    bi = k;
+                }
+            }
+            assert_eq!(i, bi);
+            assert_eq!(r.value, best);
+        }
     }
 
     #[test]
