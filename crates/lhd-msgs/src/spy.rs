@@ -308,3 +308,72 @@ fn lcm_spy_shows_our_types_and_nothing_undecodable() {
         let _ = std::fs::copy(&png, PathBuf::from(dir).join("lcm-spy.png"));
     }
 }
+
+#[test]
+fn lcm_spy_script_rebuilds_the_jar_only_when_stale() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let tmp = tempfile::tempdir().expect("tempdir");
+    // A main class that exits at once stands in for lcm-spy.
+    let exit_dir = tmp.path().join("exit");
+    std::fs::create_dir_all(&exit_dir).expect("mkdir");
+    std::fs::write(
+        exit_dir.join("ExitAtOnce.java"),
+        "public class ExitAtOnce { public static void main(String[] a) { System.out.println(String.join(\" \", a)); } }",
+    )
+    .expect("write");
+    let out = Command::new("javac")
+        .arg("-d")
+        .arg(&exit_dir)
+        .arg(exit_dir.join("ExitAtOnce.java"))
+        .output()
+        .expect("javac");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let jar = tmp.path().join("build/lhd_types.jar");
+    let launch = || {
+        let out = Command::new(root.join("scripts/lcm-spy.sh"))
+            .args(["--lcm-url", "udpm://239.255.76.67:7667?ttl=0"])
+            .env("LHD_TYPES_JAR", &jar)
+            .env("LCM_SPY_MAIN", "ExitAtOnce")
+            .env("LCM_SPY_EXTRA_CP", &exit_dir)
+            .output()
+            .expect("run scripts/lcm-spy.sh");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        (
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+            String::from_utf8_lossy(&out.stderr).contains("built"),
+        )
+    };
+    let (args, built) = launch();
+    assert!(built && jar.is_file(), "missing jar is built");
+    assert_eq!(
+        args.trim(),
+        "--lcm-url=udpm://239.255.76.67:7667?ttl=0",
+        "the URL reaches lcm-spy"
+    );
+    assert!(!launch().1, "a fresh jar is not rebuilt");
+    let status = Command::new("touch")
+        .args(["-d", "2000-01-01"])
+        .arg(&jar)
+        .status()
+        .expect("touch");
+    assert!(status.success());
+    assert!(launch().1, "a jar older than lcmtypes/ is rebuilt");
+    let listing = Command::new("jar")
+        .arg("tf")
+        .arg(&jar)
+        .output()
+        .expect("jar tf");
+    let listing = String::from_utf8_lossy(&listing.stdout);
+    for t in crate::TYPES {
+        let class = format!("{}.class", t.0.replace('.', "/"));
+        assert!(listing.contains(&class), "{class} in the jar: {listing}");
+    }
+}
