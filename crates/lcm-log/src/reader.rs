@@ -55,8 +55,10 @@ pub enum SkipReason {
         /// Bytes that were left in the file.
         available: u64,
     },
-    /// The event is not followed by a sync word and another plausible header starts inside it:
-    /// its lengths were damaged (or bytes were spliced into it); the inner event is read instead.
+    /// Another header starts inside the event: either the event is not followed by a sync word
+    /// (its lengths were damaged, or bytes spliced into it), or the headers inside chain up to
+    /// exactly its end (a damaged header or a spliced piece of log claiming the events after
+    /// it). The inner events are read instead.
     Overlapped {
         /// Offset (from the skipped region's start) of the header found inside.
         inner_header_at: u64,
@@ -394,24 +396,26 @@ impl<R: Read> LogReader<R> {
         let followed_by_sync = avail >= total + 4
             && self.buf[self.start + total..self.start + total + 4] == SYNC_BYTES;
         let at_eof = avail == total;
-        if !followed_by_sync && !at_eof {
+        let inner = if followed_by_sync || at_eof {
+            // The event looks fine, but a damaged header (or a piece of log spliced in) can
+            // claim exactly the length of the events after it. If a chain of valid events
+            // starts inside it and ends exactly where it ends, those events are what the file
+            // holds: read them, and report this header's bytes as skipped.
+            self.inner_chain(total)
+        } else {
             // Damage follows. If another plausible header starts inside this event, its lengths
             // were probably damaged (or bytes spliced into it): prefer the inner event.
-            for rel in 1..total {
-                if self.buf[self.start + rel..].starts_with(&SYNC_BYTES)
-                    && self.fill(rel + HEADER_LEN)? >= rel + HEADER_LEN
-                    && self.check_header(rel).is_ok()
-                {
-                    self.consume(rel);
-                    return Ok(Step::Skip(Skipped {
-                        offset,
-                        bytes: rel as u64,
-                        reason: SkipReason::Overlapped {
-                            inner_header_at: rel as u64,
-                        },
-                    }));
-                }
-            }
+            self.inner_header(total)?
+        };
+        if let Some(rel) = inner {
+            self.consume(rel);
+            return Ok(Step::Skip(Skipped {
+                offset,
+                bytes: rel as u64,
+                reason: SkipReason::Overlapped {
+                    inner_header_at: rel as u64,
+                },
+            }));
         }
         let data = self.buf[self.start + HEADER_LEN + cl..self.start + total].to_vec();
         self.consume(total);
@@ -421,6 +425,40 @@ impl<R: Read> LogReader<R> {
             channel,
             data,
         }))
+    }
+
+    /// Offsets in `1..total` of sync words (which may run past `total`) at the current offset.
+    fn inner_syncs(&self, total: usize) -> Vec<usize> {
+        let end = (total + 3).min(self.avail());
+        let body = &self.buf[self.start + 1..self.start + end];
+        memchr::memmem::find_iter(body, &SYNC_BYTES)
+            .map(|p| p + 1)
+            .collect()
+    }
+
+    /// The first offset inside the event of `total` bytes where a chain of plausible headers
+    /// starts that ends exactly at `total`.
+    fn inner_chain(&self, total: usize) -> Option<usize> {
+        self.inner_syncs(total).into_iter().find(|&rel| {
+            let mut q = rel;
+            while q + HEADER_LEN <= total {
+                match self.check_header(q) {
+                    Ok(len) => q += len,
+                    Err(_) => return false,
+                }
+            }
+            q == total
+        })
+    }
+
+    /// The first offset inside the event of `total` bytes where a plausible header starts.
+    fn inner_header(&mut self, total: usize) -> io::Result<Option<usize>> {
+        for rel in self.inner_syncs(total) {
+            if self.fill(rel + HEADER_LEN)? >= rel + HEADER_LEN && self.check_header(rel).is_ok() {
+                return Ok(Some(rel));
+            }
+        }
+        Ok(None)
     }
 
     /// Skips from the current offset to the next sync word (at least one byte), or to the end.

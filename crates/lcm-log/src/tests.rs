@@ -245,6 +245,27 @@ fn small_damaged_length_prefers_the_header_inside() {
 }
 
 #[test]
+fn a_length_that_claims_exactly_the_following_events_does_not_hide_them() {
+    let events = sample_events();
+    let mut bytes = encode(&events);
+    // Event 2's data length grows by the size of events 3 and 4: it then ends exactly where
+    // event 5 starts, followed by a sync word, yet events 3 and 4 chain up inside it.
+    let off2 = events[0].encoded_len() + events[1].encoded_len();
+    let dl = (events[2].data.len() + events[3].encoded_len() + events[4].encoded_len()) as u32;
+    bytes[off2 + 24..off2 + 28].copy_from_slice(&dl.to_be_bytes());
+    for known in [false, true] {
+        let (got, skipped) = read_all(&bytes, known);
+        let mut want = events[..2].to_vec();
+        want.extend_from_slice(&events[3..]);
+        assert_eq!(got, want);
+        assert_eq!(skipped.len(), 1);
+        assert_eq!(skipped[0].offset, off2 as u64);
+        assert_eq!(skipped[0].bytes, events[2].encoded_len() as u64);
+        assert!(matches!(skipped[0].reason, SkipReason::Overlapped { .. }));
+    }
+}
+
+#[test]
 fn huge_claimed_lengths_on_a_stream_do_not_allocate_them() {
     // A header claiming 256 MiB of data with 100 bytes behind it: read as truncated, quickly.
     let mut bytes = Vec::new();
@@ -444,5 +465,35 @@ proptest! {
         let covered: u64 = got.iter().map(|e| e.encoded_len() as u64).sum::<u64>()
             + skipped.iter().map(|s| s.bytes).sum::<u64>();
         prop_assert_eq!(covered, bytes.len() as u64);
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(500))]
+
+    /// Garbage that looks like log data: a fragment of the log itself (real headers inside)
+    /// spliced in at an event boundary. Every original event still comes back.
+    #[test]
+    fn spliced_log_fragments_do_not_hide_intact_events(
+        raw in prop::collection::vec(arb_event(), 2..20),
+        at in any::<prop::sample::Index>(),
+        from in any::<prop::sample::Index>(),
+        len in 1usize..400,
+    ) {
+        let events: Vec<Event> = raw.iter().enumerate()
+            .map(|(i, (c, d))| ev(i as i64, 1000 + i as i64, c, d)).collect();
+        let clean = encode(&events);
+        let mut bounds = vec![0];
+        for e in &events { bounds.push(bounds.last().unwrap() + e.encoded_len()); }
+        let at = bounds[at.index(bounds.len())];
+        let from = from.index(clean.len());
+        let frag = &clean[from..(from + len).min(clean.len())];
+        let bytes = [&clean[..at], frag, &clean[at..]].concat();
+        let (got, _) = read_all(&bytes, true);
+        let mut it = got.iter();
+        for want in &events {
+            prop_assert!(it.any(|g| g == want), "missing event {}: at {at} from {from} len {} bounds {bounds:?} got {:?} skipped {:?}", want.event_number, frag.len(),
+                got.iter().map(|g| (g.event_number, g.encoded_len())).collect::<Vec<_>>(), read_all(&bytes, true).1);
+        }
     }
 }
