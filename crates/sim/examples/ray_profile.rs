@@ -105,14 +105,14 @@ fn main() {
     }
     for (name, tg) in &all {
         let tg = [*tg];
-        let inv = [tg[0].pose.inverse()];
+        let prep = lhd_sim::lidar::Lidar::prepare(&tg);
         let mut best = std::time::Duration::MAX;
         let mut hits = 0;
         for _ in 0..5 {
             let t0 = Instant::now();
             hits = 0;
             for d in sim.lidar().directions() {
-                if sim.lidar().cast_exact(&wl, d, &tg, &inv).is_some() {
+                if sim.lidar().cast_exact(&wl, d, &prep).is_some() {
                     hits += 1;
                 }
             }

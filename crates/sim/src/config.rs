@@ -22,6 +22,30 @@ pub struct SimConfig {
     pub lidar: LidarConfig,
     /// The inclinometer models.
     pub inclinometers: InclinometersConfig,
+    /// Settings of the publisher programs (`lidar-publisher`, `angle-publisher`); the library
+    /// only carries them, so that one file describes a simulated run.
+    #[serde(default)]
+    pub publishers: Option<PublishersConfig>,
+}
+
+/// How the publisher programs stream the simulation (the library does not use these).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PublishersConfig {
+    /// LCM URL; empty for `$LCM_DEFAULT_URL` or LCM's default.
+    pub lcm_url: String,
+    /// Default scenario file, relative to the configuration folder.
+    pub scenario: String,
+    /// Sensor-noise seed.
+    pub seed: u64,
+    /// Heartbeat period, s.
+    pub heartbeat_period_s: f64,
+    /// Rate of `SIM_TRUTH` and `TRUCK_POSE`, Hz.
+    pub truth_rate_hz: f64,
+    /// Rate at which recorded scans (`--scans`) are published, Hz.
+    pub scans_rate_hz: f64,
+    /// Warn when the achieved rate falls below this fraction of the target.
+    pub behind_warning_fraction: f64,
 }
 
 /// The drift, its loading bay and the ore pile (world frame `W`).

@@ -103,6 +103,42 @@ pub fn cast_ray_mesh(
         .map(|(_, toi)| toi)
 }
 
+/// Whether the ray `origin + t dir`, `t` in `[0, tmax]`, meets the box `[lo, hi]`.
+fn slab_hit(
+    lo: &Point3<f64>,
+    hi: &Point3<f64>,
+    origin: &Point3<f64>,
+    dir: &Vector3<f64>,
+    inv: &Vector3<f64>,
+    tmax: f64,
+) -> bool {
+    let mut t0 = 0.0_f64;
+    let mut t1 = tmax;
+    for a in 0..3 {
+        if dir[a] == 0.0 {
+            if origin[a] < lo[a] || origin[a] > hi[a] {
+                return false;
+            }
+            continue;
+        }
+        let ta = (lo[a] - origin[a]) * inv[a];
+        let tb = (hi[a] - origin[a]) * inv[a];
+        t0 = t0.max(ta.min(tb));
+        t1 = t1.min(ta.max(tb));
+    }
+    t0 <= t1
+}
+
+/// A target with what the rays need precomputed.
+#[derive(Clone, Copy, Debug)]
+pub struct Prepared<'a> {
+    target: Target<'a>,
+    inverse: Isometry3<f64>,
+    identity: bool,
+    lo: Point3<f64>,
+    hi: Point3<f64>,
+}
+
 /// One mesh at a pose, as seen by the rays.
 #[derive(Clone, Copy, Debug)]
 pub struct Target<'a> {
@@ -198,29 +234,55 @@ impl Lidar {
         &self.dirs
     }
 
-    /// Exact range of one ray (in `L`) against the targets, without any noise: the nearest hit
-    /// within `max_range` and its label.
+    /// Exact range of one ray (in `L`) against prepared targets, without any noise: the nearest
+    /// hit within `max_range` and its label.
     pub fn cast_exact(
         &self,
         lidar_in_world: &Isometry3<f64>,
         dir_l: &Vector3<f64>,
-        targets: &[Target<'_>],
-        local: &[Isometry3<f64>],
+        targets: &[Prepared<'_>],
     ) -> Option<(f64, Hit)> {
-        let origin = lidar_in_world.translation.vector;
+        let origin = Point3::from(lidar_in_world.translation.vector);
         let dir = lidar_in_world.rotation * dir_l;
+        let inv_dir = Vector3::new(1.0 / dir.x, 1.0 / dir.y, 1.0 / dir.z);
         let mut best = self.config.max_range;
         let mut label = None;
-        for (t, inv) in targets.iter().zip(local) {
-            let o = Point3::from(inv.rotation * origin + inv.translation.vector);
-            if let Some(toi) = cast_ray_mesh(t.mesh, &o, &(inv.rotation * dir), best)
+        for t in targets {
+            // World bounding box first: most rays miss most bodies.
+            if !slab_hit(&t.lo, &t.hi, &origin, &dir, &inv_dir, best) {
+                continue;
+            }
+            let hit = if t.identity {
+                cast_ray_mesh(t.target.mesh, &origin, &dir, best)
+            } else {
+                let o = t.inverse * origin;
+                cast_ray_mesh(t.target.mesh, &o, &(t.inverse.rotation * dir), best)
+            };
+            if let Some(toi) = hit
                 && toi < best
             {
                 best = toi;
-                label = Some(t.hit);
+                label = Some(t.target.hit);
             }
         }
         label.map(|h| (best, h))
+    }
+
+    /// Precomputes what every ray needs of the targets (inverse poses, world boxes).
+    pub fn prepare<'a>(targets: &[Target<'a>]) -> Vec<Prepared<'a>> {
+        targets
+            .iter()
+            .map(|t| {
+                let aabb = t.mesh.aabb(&t.pose);
+                Prepared {
+                    target: *t,
+                    inverse: t.pose.inverse(),
+                    identity: t.pose == Isometry3::identity(),
+                    lo: aabb.mins,
+                    hi: aabb.maxs,
+                }
+            })
+            .collect()
     }
 
     /// One scan of the targets from the LiDAR at `lidar_in_world` (`T_WL`), with the sensor's
@@ -234,7 +296,7 @@ impl Lidar {
         stamp: f64,
     ) -> Frame {
         let c = &self.config;
-        let local: Vec<Isometry3<f64>> = targets.iter().map(|t| t.pose.inverse()).collect();
+        let prepared = Self::prepare(targets);
         let rows: Vec<(Vec<[f32; 3]>, Vec<Hit>, usize)> = self
             .dirs
             .par_chunks(self.n_az)
@@ -249,7 +311,7 @@ impl Lidar {
                     let u_drop: f64 = rng.random();
                     let u_dust: f64 = rng.random();
                     let n: f64 = StandardNormal.sample(&mut rng);
-                    let surface = self.cast_exact(lidar_in_world, d, targets, &local);
+                    let surface = self.cast_exact(lidar_in_world, d, &prepared);
                     let reach = surface.map_or(c.max_range, |(r, _)| r);
                     let mut ret = surface;
                     if c.dust_density > 0.0 {

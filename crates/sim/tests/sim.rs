@@ -133,9 +133,9 @@ fn ray_casts_against_a_box_return_the_exact_range() {
         pose,
         hit: Hit::Truck,
     }];
-    let local = [pose.inverse()];
+    let prepared = Lidar::prepare(&target);
     let (r, hit) = lidar
-        .cast_exact(&pose, &Vector3::new(1.0, 0.0, 0.0), &target, &local)
+        .cast_exact(&pose, &Vector3::new(1.0, 0.0, 0.0), &prepared)
         .unwrap();
     assert_eq!(hit, Hit::Truck);
     assert!((r - 2.0).abs() < 1e-12);

@@ -1,0 +1,349 @@
+//! `angle-publisher`: the simulated inclinometers (`inclination_t` on `LHD_ANGLES`, 50 Hz by
+//! default), the truck's pose in the LHD base frame (`truck_pose_t` on `TRUCK_POSE`) and the
+//! simulator's ground truth (`sim_truth_t` on `SIM_TRUTH`), both at `publishers.truth_rate_hz`.
+//!
+//! It shares the time model of `lidar-publisher` (see `sim_setup.rs`): started separately, the two
+//! put the machine in the same state at the same instant. `--out FILE` writes the messages into
+//! an LCM log instead, faster than real time.
+
+#[path = "../../lidar-publisher/src/sim_setup.rs"]
+mod sim_setup;
+
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+use lhd_app::cli::CommonArgs;
+use lhd_app::heartbeat::{Health, Heartbeat};
+use lhd_app::rate::RateMeter;
+use lhd_app::shutdown::Shutdown;
+use lhd_msgs::channels::{LHD_ANGLES, SIM_TRUTH, TRUCK_POSE};
+use lhd_msgs::{Inclination, SimTruth, TruckPose};
+use lhd_sim::{InclinationSample, Simulation, quaternion_wxyz};
+
+use crate::sim_setup::{LogOut, SimArgs, next_slot, sleep_until};
+
+const PROGRAM: &str = "angle-publisher";
+
+#[derive(Debug, Parser)]
+#[command(
+    version,
+    about = "Publish the simulated inclinometers, the truck pose and the ground truth"
+)]
+struct Cli {
+    /// Inclinometer rate, Hz. Default: `inclinometers.rate_hz`.
+    #[arg(long)]
+    rate: Option<f64>,
+    /// Do not publish SIM_TRUTH (a run that a detector must not be able to peek at).
+    #[arg(long)]
+    no_truth: bool,
+    #[command(flatten)]
+    sim: SimArgs,
+    #[command(flatten)]
+    common: CommonArgs,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    lhd_app::init_tracing(cli.common.verbose);
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{PROGRAM}: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn inclination_msg(s: &InclinationSample, utime: i64, seq: i64) -> Inclination {
+    Inclination {
+        utime,
+        seq,
+        boom_inclination: s.boom,
+        bucket_inclination: s.bucket,
+        chassis_pitch: s.pitch,
+        chassis_roll: s.roll,
+        boom_status: Inclination::STATUS_OK,
+        bucket_status: Inclination::STATUS_OK,
+        chassis_status: Inclination::STATUS_OK,
+    }
+}
+
+fn truck_msg(sim: &Simulation, t: f64, utime: i64, seq: i64) -> TruckPose {
+    let p = sim.truck_pose_in_base(t);
+    TruckPose {
+        utime,
+        seq,
+        position: [p.translation.x, p.translation.y, p.translation.z],
+        orientation: quaternion_wxyz(&p.rotation),
+        status: TruckPose::STATUS_OK,
+    }
+}
+
+fn truth_msg(sim: &Simulation, t: f64, utime: i64, seq: i64) -> SimTruth {
+    let tr = sim.truth(t);
+    let m = tr.machine;
+    SimTruth {
+        utime,
+        seq,
+        scenario: sim.scenario().name().to_string(),
+        boom_angle: m.q1,
+        bucket_angle: m.q2,
+        chassis_pitch: m.pitch,
+        chassis_roll: m.roll,
+        lhd_position: [m.x, m.y, 0.0],
+        lhd_yaw: m.yaw,
+        tooth_tip_base: tr.tooth_tip_base.coords.into(),
+        tooth_tip_world: tr.tooth_tip_world.coords.into(),
+        bucket_orientation: quaternion_wxyz(&tr.bucket_in_base.rotation),
+        tunnel_distance: tr.tunnel.distance,
+        truck_distance: tr.truck_clearance.distance,
+        truck_part: tr.truck_clearance.part,
+    }
+}
+
+/// The two message streams, merged in time order: inclinometer samples and truth/truck poses.
+struct Streams {
+    angle_period: i64,
+    truth_period: i64,
+    next_angle: i64,
+    next_truth: i64,
+}
+
+enum Event {
+    Angle(i64),
+    Truth,
+}
+
+impl Streams {
+    fn new(after: i64, angle_period: i64, truth_period: i64) -> Self {
+        Self {
+            angle_period,
+            truth_period,
+            next_angle: next_slot(after, angle_period),
+            next_truth: next_slot(after, truth_period),
+        }
+    }
+
+    /// The next event and its clock time (angles first when both fall on one instant).
+    fn peek(&self) -> (i64, Event) {
+        let ta = self.next_angle * self.angle_period;
+        let tt = self.next_truth * self.truth_period;
+        if ta <= tt {
+            (ta, Event::Angle(self.next_angle))
+        } else {
+            (tt, Event::Truth)
+        }
+    }
+
+    fn advance(&mut self, e: &Event) {
+        match e {
+            Event::Angle(_) => self.next_angle += 1,
+            Event::Truth => self.next_truth += 1,
+        }
+    }
+
+    /// Skips every instant missed by a whole period or more at `now` (the program fell behind);
+    /// returns how many.
+    fn skip_past(&mut self, now: i64) -> i64 {
+        let mut skipped = 0;
+        // The first slot whose instant is later than `now - period`.
+        let na = next_slot(now - self.angle_period, self.angle_period).max(self.next_angle);
+        skipped += na - self.next_angle;
+        self.next_angle = na;
+        let nt = next_slot(now - self.truth_period, self.truth_period).max(self.next_truth);
+        skipped += nt - self.next_truth;
+        self.next_truth = nt;
+        skipped
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    if let Some(r) = cli.rate
+        && !(r > 0.0 && r <= 10_000.0)
+    {
+        bail!("--rate must be in (0, 10000] Hz");
+    }
+    let extra: Vec<String> = cli
+        .rate
+        .map(|r| format!("inclinometers.rate_hz={r}"))
+        .into_iter()
+        .collect();
+    let setup = sim_setup::load(&cli.common, &cli.sim, &extra)?;
+    let truth_period = ((1e6 / setup.publishers.truth_rate_hz).round() as i64).max(1);
+    tracing::info!(
+        "angles at {} Hz, truck pose{} at {} Hz",
+        setup.sim.config().inclinometers.rate_hz,
+        if cli.no_truth { "" } else { " and truth" },
+        setup.publishers.truth_rate_hz
+    );
+    match &cli.sim.out {
+        Some(out) => offline(&cli, &setup, truth_period, out),
+        None => live(&cli, &setup, truth_period),
+    }
+}
+
+fn offline(
+    cli: &Cli,
+    setup: &sim_setup::Setup,
+    truth_period: i64,
+    out: &std::path::Path,
+) -> Result<()> {
+    let sim = &setup.sim;
+    let (begin, end) = sim_setup::offline_span(&cli.sim, setup);
+    let ap = sim.inclination_period_us();
+    let total = ((end - begin) / ap + (end - begin) / truth_period).max(0) as u64;
+    let mut streams = Streams::new(begin - 1, ap, truth_period);
+    let mut log = LogOut::create(out, cli.sim.overwrite)?;
+    let pb = sim_setup::progress(total, "messages");
+    let (mut seq_a, mut seq_t) = (0i64, 0i64);
+    let t0 = Instant::now();
+    loop {
+        let (stamp, ev) = streams.peek();
+        if stamp >= end {
+            break;
+        }
+        match ev {
+            Event::Angle(k) => {
+                let s = sim.inclination_sample_on(&setup.timeline, k);
+                log.write(stamp, LHD_ANGLES, &inclination_msg(&s, stamp, seq_a))?;
+                seq_a += 1;
+            }
+            Event::Truth => {
+                let t = setup.timeline.scenario_time(stamp);
+                log.write(stamp, TRUCK_POSE, &truck_msg(sim, t, stamp, seq_t))?;
+                if !cli.no_truth {
+                    log.write(stamp, SIM_TRUTH, &truth_msg(sim, t, stamp, seq_t))?;
+                }
+                seq_t += 1;
+            }
+        }
+        streams.advance(&ev);
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    let n = log.finish()?;
+    eprintln!(
+        "{PROGRAM}: wrote {n} messages ({seq_a} angle samples, {seq_t} truth/truck poses) to {} in {:.1} s",
+        out.display(),
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+fn live(cli: &Cli, setup: &sim_setup::Setup, truth_period: i64) -> Result<()> {
+    let sim = &setup.sim;
+    let url = cli
+        .common
+        .resolve_lcm_url(Some(setup.publishers.lcm_url.as_str()));
+    let lcm = lcm::Lcm::new(url.as_deref()).context("cannot open LCM")?;
+    tracing::info!("LCM {}", lcm.url());
+    let shutdown = Shutdown::install()?;
+    let start = lhd_app::clock::now_utime();
+    let stop_at = cli.sim.duration.map(|d| start + (d * 1e6) as i64);
+    let scenario_end =
+        (!setup.timeline.looped).then(|| setup.timeline.start_utime + setup.timeline.duration_us);
+    let ap = sim.inclination_period_us();
+    let target = 1e6 / ap as f64;
+    let mut streams = Streams::new(start, ap, truth_period);
+    let mut hb = Heartbeat::new(
+        PROGRAM,
+        Duration::from_secs_f64(setup.publishers.heartbeat_period_s),
+    );
+    let mut rate = RateMeter::new(Duration::from_secs(5));
+    let (mut seq_a, mut seq_t, mut skipped, mut errors) = (0i64, 0i64, 0i64, 0i64);
+    let mut last_warn: Option<Instant> = None;
+    let mut last_report = Instant::now();
+    let publish =
+        |r: Result<(), lcm::Error>, what: &str, hb: &mut Heartbeat, errors: &mut i64| match r {
+            Ok(()) => hb.published += 1,
+            Err(e) => {
+                *errors += 1;
+                tracing::warn!("{what} not published: {e}");
+            }
+        };
+    loop {
+        let (stamp, ev) = streams.peek();
+        if stop_at.is_some_and(|e| stamp > e) || scenario_end.is_some_and(|e| stamp > e) {
+            break;
+        }
+        // Compute first, then wait for the instant.
+        match ev {
+            Event::Angle(k) => {
+                let msg =
+                    inclination_msg(&sim.inclination_sample_on(&setup.timeline, k), stamp, seq_a);
+                if !sleep_until(stamp, &shutdown) {
+                    break;
+                }
+                publish(
+                    lcm.publish_msg(LHD_ANGLES, &msg),
+                    "angle sample",
+                    &mut hb,
+                    &mut errors,
+                );
+                rate.tick();
+                seq_a += 1;
+            }
+            Event::Truth => {
+                let t = setup.timeline.scenario_time(stamp);
+                let truck = truck_msg(sim, t, stamp, seq_t);
+                let truth = (!cli.no_truth).then(|| truth_msg(sim, t, stamp, seq_t));
+                if !sleep_until(stamp, &shutdown) {
+                    break;
+                }
+                publish(
+                    lcm.publish_msg(TRUCK_POSE, &truck),
+                    "truck pose",
+                    &mut hb,
+                    &mut errors,
+                );
+                if let Some(truth) = truth {
+                    publish(
+                        lcm.publish_msg(SIM_TRUTH, &truth),
+                        "truth",
+                        &mut hb,
+                        &mut errors,
+                    );
+                }
+                seq_t += 1;
+            }
+        }
+        streams.advance(&ev);
+        let now = lhd_app::clock::now_utime();
+        skipped += streams.skip_past(now);
+        let hz = rate.rate_hz();
+        let behind = rate.total() as f64 > 3.0 * target
+            && hz < setup.publishers.behind_warning_fraction * target;
+        hb.set_counter("skipped_samples", skipped);
+        hb.set_counter("publish_errors", errors);
+        let (health, detail) = if behind {
+            (
+                Health::Degraded,
+                format!("behind: {hz:.1} Hz of {target:.1} Hz"),
+            )
+        } else {
+            (Health::Ok, format!("{hz:.1} Hz"))
+        };
+        if let Err(e) = hb.publish_if_due(&lcm, health, &detail, hz) {
+            tracing::warn!("heartbeat not published: {e}");
+        }
+        if behind && last_warn.is_none_or(|t| t.elapsed() > Duration::from_secs(5)) {
+            tracing::warn!(
+                "falling behind: {hz:.1} Hz of {target:.1} Hz, {skipped} instants skipped"
+            );
+            last_warn = Some(Instant::now());
+        }
+        if last_report.elapsed() > Duration::from_secs(10) {
+            tracing::info!(
+                "{seq_a} angle samples ({hz:.1} Hz), {seq_t} truth/truck poses, {skipped} skipped, {errors} errors"
+            );
+            last_report = Instant::now();
+        }
+    }
+    eprintln!(
+        "{PROGRAM}: {seq_a} angle samples and {seq_t} truth/truck poses published, {:.1} Hz at the end, {skipped} skipped, {errors} publish errors",
+        rate.rate_hz()
+    );
+    Ok(())
+}

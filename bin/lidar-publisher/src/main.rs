@@ -1,0 +1,464 @@
+//! `lidar-publisher`: LiDAR scans (`point_cloud_t`) on `LIDAR_POINTS`, from the simulated mine
+//! (default) or from a folder of recorded PCD/PLY scans (`--scans DIR`).
+//!
+//! Simulated scans follow the shared time model of `sim_setup.rs`: a scan is stamped at an
+//! epoch-aligned instant (k / rate), shows the scene as it is at that instant, is computed ahead
+//! and published when the instant comes. When computing falls behind, the late instants are
+//! skipped (counted, warned about, the heartbeat turns DEGRADED) rather than published late.
+//! `--out FILE` writes the scans into an LCM log instead, as fast as they can be computed.
+
+mod scans;
+mod sim_setup;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+use lhd_app::cli::CommonArgs;
+use lhd_app::heartbeat::{Health, Heartbeat};
+use lhd_app::rate::RateMeter;
+use lhd_app::shutdown::Shutdown;
+use lhd_msgs::PointCloud;
+use lhd_msgs::channels::LIDAR_POINTS;
+use lhd_sim::{Frame, Hit};
+
+use crate::sim_setup::{LogOut, SimArgs, next_slot, sleep_until};
+
+const PROGRAM: &str = "lidar-publisher";
+
+#[derive(Debug, Parser)]
+#[command(
+    version,
+    about = "Publish LiDAR scans from the simulated mine or from PCD/PLY files"
+)]
+struct Cli {
+    /// Publish the PCD/PLY files of this folder (sorted by name) instead of simulating.
+    #[arg(long, value_name = "DIR")]
+    scans: Option<PathBuf>,
+    /// With `--scans`: start again after the last file.
+    #[arg(long = "loop")]
+    loop_scans: bool,
+    /// Scan rate, Hz. Default: `lidar.rate_hz` (simulated) or `publishers.scans_rate_hz` (files).
+    #[arg(long)]
+    rate: Option<f64>,
+    /// Add the simulator's ground-truth role of every point (environment, bucket, machine,
+    /// other) to the messages. Off by default: a real LiDAR does not know.
+    #[arg(long)]
+    with_roles: bool,
+    /// The LCM channel.
+    #[arg(long, default_value = LIDAR_POINTS)]
+    channel: String,
+    #[command(flatten)]
+    sim: SimArgs,
+    #[command(flatten)]
+    common: CommonArgs,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    lhd_app::init_tracing(cli.common.verbose);
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{PROGRAM}: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn role(h: Hit) -> i8 {
+    match h {
+        Hit::Tunnel | Hit::Pile => PointCloud::ROLE_ENVIRONMENT,
+        Hit::Bucket => PointCloud::ROLE_BUCKET,
+        Hit::Chassis | Hit::Boom => PointCloud::ROLE_MACHINE,
+        Hit::Truck | Hit::Dust => PointCloud::ROLE_OTHER,
+    }
+}
+
+fn cloud(points: &[[f32; 3]], utime: i64, seq: i64) -> PointCloud {
+    PointCloud {
+        utime,
+        seq,
+        frame: "lidar".into(),
+        num_points: points.len() as i32,
+        x: points.iter().map(|p| p[0]).collect(),
+        y: points.iter().map(|p| p[1]).collect(),
+        z: points.iter().map(|p| p[2]).collect(),
+        ..PointCloud::default()
+    }
+}
+
+fn frame_msg(frame: &Frame, utime: i64, seq: i64, with_roles: bool) -> PointCloud {
+    let mut m = cloud(&frame.points, utime, seq);
+    if with_roles {
+        m.num_roles = frame.hits.len() as i32;
+        m.role = frame.hits.iter().map(|h| role(*h)).collect();
+    }
+    m
+}
+
+fn run(cli: Cli) -> Result<()> {
+    if let Some(r) = cli.rate
+        && !(r > 0.0 && r <= 1000.0)
+    {
+        bail!("--rate must be in (0, 1000] Hz");
+    }
+    if let Some(dir) = cli.scans.clone() {
+        return run_scans(&cli, &dir);
+    }
+    let extra: Vec<String> = cli
+        .rate
+        .map(|r| format!("lidar.rate_hz={r}"))
+        .into_iter()
+        .collect();
+    let setup = sim_setup::load(&cli.common, &cli.sim, &extra)?;
+    tracing::info!(
+        "{} rays per scan at {} Hz",
+        setup.sim.lidar().num_rays(),
+        setup.sim.config().lidar.rate_hz
+    );
+    match &cli.sim.out {
+        Some(out) => offline(&cli, &setup, out),
+        None => live(&cli, &setup),
+    }
+}
+
+fn lcm_for(cli: &Cli, from_config: &str) -> Result<lcm::Lcm> {
+    let url = cli.common.resolve_lcm_url(Some(from_config));
+    let lcm = lcm::Lcm::new(url.as_deref()).context("cannot open LCM")?;
+    tracing::info!("LCM {}", lcm.url());
+    Ok(lcm)
+}
+
+fn offline(cli: &Cli, setup: &sim_setup::Setup, out: &std::path::Path) -> Result<()> {
+    let sim = &setup.sim;
+    let period = sim.lidar_period_us();
+    let (begin, end) = sim_setup::offline_span(&cli.sim, setup);
+    let first = -((-begin).div_euclid(period)); // ceil(begin / period)
+    let last = (end - 1).div_euclid(period);
+    let total = (last - first + 1).max(0) as u64;
+    let mut log = LogOut::create(out, cli.sim.overwrite)?;
+    let pb = sim_setup::progress(total, "scans");
+    let t0 = Instant::now();
+    for (seq, k) in (first..=last).enumerate() {
+        let stamp = k * period;
+        let frame = sim.lidar_frame_keyed(setup.timeline.scenario_time(stamp), stamp);
+        log.write(
+            stamp,
+            &cli.channel,
+            &frame_msg(&frame, stamp, seq as i64, cli.with_roles),
+        )?;
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    let n = log.finish()?;
+    let secs = t0.elapsed().as_secs_f64();
+    eprintln!(
+        "{PROGRAM}: wrote {n} scans ({:.1} s of scenario time) to {} in {secs:.1} s ({:.1} scans/s)",
+        (end - begin) as f64 / 1e6,
+        out.display(),
+        n as f64 / secs.max(1e-9)
+    );
+    Ok(())
+}
+
+/// Publishing statistics and their reporting.
+struct Stats {
+    hb: Heartbeat,
+    rate: RateMeter,
+    target_hz: f64,
+    warn_fraction: f64,
+    skipped: i64,
+    errors: i64,
+    compute_sum: Duration,
+    computed: u64,
+    last_report: Instant,
+    last_warn: Option<Instant>,
+}
+
+impl Stats {
+    fn new(period_s: f64, target_hz: f64, warn_fraction: f64) -> Self {
+        Self {
+            hb: Heartbeat::new(PROGRAM, Duration::from_secs_f64(period_s)),
+            rate: RateMeter::new(Duration::from_secs(5)),
+            target_hz,
+            warn_fraction,
+            skipped: 0,
+            errors: 0,
+            compute_sum: Duration::ZERO,
+            computed: 0,
+            last_report: Instant::now(),
+            last_warn: None,
+        }
+    }
+
+    fn behind(&mut self) -> bool {
+        let warmed_up = self.rate.total() as f64 > self.target_hz * 3.0;
+        warmed_up && self.rate.rate_hz() < self.warn_fraction * self.target_hz
+    }
+
+    fn after_publish(&mut self, lcm: &lcm::Lcm, points: usize) {
+        let behind = self.behind();
+        let rate = self.rate.rate_hz();
+        let mean_ms = self.compute_sum.as_secs_f64() * 1e3 / self.computed.max(1) as f64;
+        self.hb.set_counter("skipped_scans", self.skipped);
+        self.hb.set_counter("publish_errors", self.errors);
+        self.hb.set_counter("points_last_scan", points as i64);
+        self.hb
+            .set_counter("compute_us_mean", (mean_ms * 1e3) as i64);
+        let (health, detail) = if behind {
+            (
+                Health::Degraded,
+                format!(
+                    "behind: {rate:.1} Hz of {:.1} Hz, {mean_ms:.0} ms per scan",
+                    self.target_hz
+                ),
+            )
+        } else {
+            (
+                Health::Ok,
+                format!("{rate:.1} Hz, {mean_ms:.0} ms per scan"),
+            )
+        };
+        if let Err(e) = self.hb.publish_if_due(lcm, health, &detail, rate) {
+            tracing::warn!("heartbeat not published: {e}");
+        }
+        if behind
+            && self
+                .last_warn
+                .is_none_or(|t| t.elapsed() > Duration::from_secs(5))
+        {
+            tracing::warn!(
+                "falling behind: {rate:.1} Hz achieved of {:.1} Hz ({} scans skipped, {mean_ms:.0} ms per scan)",
+                self.target_hz,
+                self.skipped
+            );
+            self.last_warn = Some(Instant::now());
+        }
+        if self.last_report.elapsed() > Duration::from_secs(10) {
+            tracing::info!(
+                "{} scans published, {rate:.2} Hz (target {:.1}), {mean_ms:.1} ms per scan, {} skipped, {} errors",
+                self.hb.published,
+                self.target_hz,
+                self.skipped,
+                self.errors
+            );
+            self.last_report = Instant::now();
+        }
+    }
+
+    fn summary(&mut self) {
+        let mean_ms = self.compute_sum.as_secs_f64() * 1e3 / self.computed.max(1) as f64;
+        eprintln!(
+            "{PROGRAM}: {} scans published, {:.2} Hz at the end, {mean_ms:.1} ms per scan, {} skipped, {} publish errors",
+            self.hb.published,
+            self.rate.rate_hz(),
+            self.skipped,
+            self.errors
+        );
+    }
+}
+
+fn live(cli: &Cli, setup: &sim_setup::Setup) -> Result<()> {
+    let sim = &setup.sim;
+    let lcm = lcm_for(cli, &setup.publishers.lcm_url)?;
+    let shutdown = Shutdown::install()?;
+    let period = sim.lidar_period_us();
+    let start = lhd_app::clock::now_utime();
+    let stop_at = cli.sim.duration.map(|d| start + (d * 1e6) as i64);
+    let scenario_end =
+        (!setup.timeline.looped).then(|| setup.timeline.start_utime + setup.timeline.duration_us);
+    let mut stats = Stats::new(
+        setup.publishers.heartbeat_period_s,
+        sim.config().lidar.rate_hz,
+        setup.publishers.behind_warning_fraction,
+    );
+    let mut k = next_slot(start, period);
+    let mut seq = 0i64;
+    loop {
+        let stamp = k * period;
+        if stop_at.is_some_and(|e| stamp > e) || scenario_end.is_some_and(|e| stamp > e) {
+            break;
+        }
+        let c0 = Instant::now();
+        let frame = sim.lidar_frame_keyed(setup.timeline.scenario_time(stamp), stamp);
+        let msg = frame_msg(&frame, stamp, seq, cli.with_roles);
+        stats.compute_sum += c0.elapsed();
+        stats.computed += 1;
+        if !sleep_until(stamp, &shutdown) {
+            break;
+        }
+        match lcm.publish_msg(&cli.channel, &msg) {
+            Ok(()) => {
+                stats.hb.published += 1;
+                stats.rate.tick();
+            }
+            Err(e) => {
+                stats.errors += 1;
+                tracing::warn!("scan {seq} not published: {e}");
+            }
+        }
+        seq += 1;
+        stats.after_publish(&lcm, frame.points.len());
+        let now = lhd_app::clock::now_utime();
+        let next = k + 1;
+        if now >= next * period {
+            // Too late for the next instant: skip to the first one still ahead.
+            let nk = next_slot(now, period);
+            stats.skipped += nk - next;
+            k = nk;
+        } else {
+            k = next;
+        }
+    }
+    stats.summary();
+    Ok(())
+}
+
+/// Reads scan files, counting the unreadable ones and the dropped NaN points.
+#[derive(Debug, Default)]
+struct ScanReader {
+    bad: u64,
+    nan: u64,
+}
+
+impl ScanReader {
+    fn read(&mut self, f: &std::path::Path) -> Option<scans::Scan> {
+        match scans::read(f) {
+            Ok(s) => {
+                if s.dropped_nan > 0 {
+                    self.nan += s.dropped_nan as u64;
+                    tracing::debug!(
+                        "{}: {} non-finite points dropped",
+                        f.display(),
+                        s.dropped_nan
+                    );
+                }
+                Some(s)
+            }
+            Err(e) => {
+                self.bad += 1;
+                tracing::warn!("skipping scan: {e}");
+                None
+            }
+        }
+    }
+}
+
+fn run_scans(cli: &Cli, dir: &std::path::Path) -> Result<()> {
+    // The configuration is still read for the [publishers] settings.
+    let (mut config, path): (lhd_sim::SimConfig, PathBuf) = cli.common.load_config("sim.toml")?;
+    let publishers = config
+        .publishers
+        .take()
+        .with_context(|| format!("{}: no [publishers] section", path.display()))?;
+    let files = scans::list(dir)?;
+    if files.is_empty() {
+        bail!("no .pcd or .ply files in {}", dir.display());
+    }
+    let rate = cli.rate.unwrap_or(publishers.scans_rate_hz);
+    let period = ((1e6 / rate).round() as i64).max(1);
+    tracing::info!(
+        "{} scan files in {} at {rate} Hz",
+        files.len(),
+        dir.display()
+    );
+    let mut reader = ScanReader::default();
+    if let Some(out) = &cli.sim.out {
+        let mut log = LogOut::create(out, cli.sim.overwrite)?;
+        let begin = cli
+            .sim
+            .start_utime
+            .unwrap_or_else(lhd_app::clock::now_utime);
+        let pb = sim_setup::progress(files.len() as u64, "scans");
+        let mut seq = 0i64;
+        for f in &files {
+            if let Some(s) = reader.read(f) {
+                let stamp = begin + seq * period;
+                let mut m = cloud(&s.points, stamp, seq);
+                if let Some(i) = s.intensity {
+                    m.num_intensity = i.len() as i32;
+                    m.intensity = i;
+                }
+                log.write(stamp, &cli.channel, &m)?;
+                seq += 1;
+            }
+            pb.inc(1);
+        }
+        pb.finish_and_clear();
+        let n = log.finish()?;
+        eprintln!(
+            "{PROGRAM}: wrote {n} scans to {} ({} unreadable files, {} NaN points dropped)",
+            out.display(),
+            reader.bad,
+            reader.nan
+        );
+        return Ok(());
+    }
+    let lcm = lcm_for(cli, &publishers.lcm_url)?;
+    let shutdown = Shutdown::install()?;
+    let start = lhd_app::clock::now_utime();
+    let stop_at = cli.sim.duration.map(|d| start + (d * 1e6) as i64);
+    let mut stats = Stats::new(
+        publishers.heartbeat_period_s,
+        rate,
+        publishers.behind_warning_fraction,
+    );
+    let mut k = next_slot(start, period);
+    let mut seq = 0i64;
+    'outer: loop {
+        for f in &files {
+            let stamp = k * period;
+            if stop_at.is_some_and(|e| stamp > e) {
+                break 'outer;
+            }
+            let c0 = Instant::now();
+            let Some(s) = reader.read(f) else { continue };
+            let mut m = cloud(&s.points, stamp, seq);
+            if let Some(i) = s.intensity {
+                m.num_intensity = i.len() as i32;
+                m.intensity = i;
+            }
+            stats.compute_sum += c0.elapsed();
+            stats.computed += 1;
+            if !sleep_until(stamp, &shutdown) {
+                break 'outer;
+            }
+            match lcm.publish_msg(&cli.channel, &m) {
+                Ok(()) => {
+                    stats.hb.published += 1;
+                    stats.rate.tick();
+                }
+                Err(e) => {
+                    stats.errors += 1;
+                    tracing::warn!("scan {} not published: {e}", f.display());
+                }
+            }
+            seq += 1;
+            stats.hb.set_counter("unreadable_files", reader.bad as i64);
+            stats
+                .hb
+                .set_counter("nan_points_dropped", reader.nan as i64);
+            stats.after_publish(&lcm, m.x.len());
+            let now = lhd_app::clock::now_utime();
+            k = if now >= (k + 1) * period {
+                let nk = next_slot(now, period);
+                stats.skipped += nk - (k + 1);
+                nk
+            } else {
+                k + 1
+            };
+        }
+        if !cli.loop_scans {
+            break;
+        }
+    }
+    stats.summary();
+    eprintln!(
+        "{PROGRAM}: {} unreadable files, {} NaN points dropped",
+        reader.bad, reader.nan
+    );
+    Ok(())
+}

@@ -1,0 +1,208 @@
+//! What `lidar-publisher` and `angle-publisher` share (angle-publisher includes this file with
+//! `#[path]`): loading `config/sim.toml` and the scenario, the time model, pacing, messages.
+//!
+//! # Time model
+//! Both programs map the wall clock to scenario time with the same [`Timeline`]: by default
+//! scenario time = (microseconds since the Unix epoch) modulo (scenario length), so two publishers
+//! started at different moments, even on different machines with synchronised clocks, put the
+//! machine in the same state at the same instant without talking to each other. `--start-utime U`
+//! moves scenario time 0 to the clock time U (both programs must be given the same U), `--once`
+//! plays the scenario once from its start (holding the last state afterwards) instead of looping.
+//! Messages are stamped at epoch-aligned instants (k * period): 10 Hz scans at 0.0, 0.1, 0.2 s,
+//! truth and truck pose at the same instants, 50 Hz angles at every 20 ms. A scan is computed
+//! ahead and published when its instant comes, so its `utime` is the instant the scene was in
+//! that state. Sensor noise is keyed by the message instant, so every loop has fresh noise and a
+//! given instant is reproducible.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::{Context, Result, bail};
+use lhd_app::cli::CommonArgs;
+use lhd_sim::config::PublishersConfig;
+use lhd_sim::{Scenario, ScenarioFile, SimConfig, Simulation, Timeline};
+
+/// Flags of the simulator source, shared by both publishers.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SimArgs {
+    /// Scenario file (TOML keyframes). Default: `publishers.scenario` of the configuration,
+    /// looked up in the configuration folder.
+    #[arg(long, value_name = "FILE")]
+    pub scenario: Option<PathBuf>,
+    /// Sensor-noise seed. Default: `publishers.seed`.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Clock time (microseconds since the Unix epoch) of scenario time 0. Default: 0, i.e.
+    /// scenario time = wall-clock time modulo the scenario's length.
+    #[arg(long, value_name = "UTIME")]
+    pub start_utime: Option<i64>,
+    /// Play the scenario once from `--start-utime` (default: now) instead of looping.
+    #[arg(long)]
+    pub once: bool,
+    /// Stop after this many seconds (default: forever; with `--out`: one scenario length, or
+    /// until its end with `--once`).
+    #[arg(long, value_name = "SECONDS")]
+    pub duration: Option<f64>,
+    /// Write the messages straight into this LCM log, faster than real time, instead of
+    /// publishing them.
+    #[arg(long, value_name = "FILE")]
+    pub out: Option<PathBuf>,
+    /// Replace an existing `--out` file.
+    #[arg(long)]
+    pub overwrite: bool,
+}
+
+/// The loaded simulator and its settings.
+pub struct Setup {
+    /// The simulation.
+    pub sim: Simulation,
+    /// The `[publishers]` section.
+    pub publishers: PublishersConfig,
+    /// The time model.
+    pub timeline: Timeline,
+}
+
+/// Loads `sim.toml` (with `--set`; `extra` overrides are applied after them) and the scenario.
+pub fn load(common: &CommonArgs, args: &SimArgs, extra: &[String]) -> Result<Setup> {
+    let mut common = common.clone();
+    common.set.extend(extra.iter().cloned());
+    let (mut config, config_path): (SimConfig, PathBuf) = common.load_config("sim.toml")?;
+    let publishers = config
+        .publishers
+        .take()
+        .context("the configuration has no [publishers] section")?;
+    if !(publishers.heartbeat_period_s > 0.0
+        && publishers.truth_rate_hz > 0.0
+        && publishers.scans_rate_hz > 0.0
+        && (0.0..=1.0).contains(&publishers.behind_warning_fraction))
+    {
+        bail!(
+            "{}: [publishers] needs positive periods and rates and a warning fraction in [0, 1]",
+            config_path.display()
+        );
+    }
+    let scenario_path = match &args.scenario {
+        Some(p) => p.clone(),
+        None => {
+            let dir = config_path.parent().unwrap_or(Path::new("."));
+            dir.join(&publishers.scenario)
+        }
+    };
+    let text = std::fs::read_to_string(&scenario_path)
+        .with_context(|| format!("cannot read scenario {}", scenario_path.display()))?;
+    let file: ScenarioFile =
+        toml::from_str(&text).with_context(|| format!("scenario {}", scenario_path.display()))?;
+    let scenario = Scenario::new(file, config.scene.truck_pose)
+        .with_context(|| format!("scenario {}", scenario_path.display()))?;
+    let seed = args.seed.unwrap_or(publishers.seed);
+    let sim = Simulation::new(config, scenario, seed).context("cannot build the simulated mine")?;
+    let start = match (args.start_utime, args.once) {
+        (Some(u), _) => u,
+        (None, true) => lhd_app::clock::now_utime(),
+        (None, false) => 0,
+    };
+    let timeline = Timeline::new(start, sim.duration(), !args.once);
+    tracing::info!(
+        "scenario {} ({}, {:.1} s) from {}, seed {seed}, {}",
+        sim.scenario().name(),
+        sim.scenario().description(),
+        sim.duration(),
+        scenario_path.display(),
+        if args.once {
+            format!("played once from utime {start}")
+        } else if start == 0 {
+            "looped on the wall clock (epoch-aligned)".to_string()
+        } else {
+            format!("looped from utime {start}")
+        }
+    );
+    Ok(Setup {
+        sim,
+        publishers,
+        timeline,
+    })
+}
+
+/// The clock-time span `[begin, end)` to write with `--out`: from `--start-utime` (or now; with
+/// `--once`, the scenario's start) for `--duration` seconds, by default one scenario length.
+pub fn offline_span(args: &SimArgs, setup: &Setup) -> (i64, i64) {
+    let begin = if args.once {
+        setup.timeline.start_utime
+    } else {
+        args.start_utime.unwrap_or_else(lhd_app::clock::now_utime)
+    };
+    let len = args
+        .duration
+        .map(|d| (d * 1e6).round() as i64)
+        .unwrap_or(setup.timeline.duration_us);
+    (begin, begin.saturating_add(len.max(0)))
+}
+
+/// First multiple of `period` strictly after `utime`.
+pub fn next_slot(utime: i64, period: i64) -> i64 {
+    utime.div_euclid(period) + 1
+}
+
+/// Sleeps until the wall clock reaches `utime` (in slices, so a shutdown is noticed); returns
+/// false when the shutdown flag was raised.
+pub fn sleep_until(utime: i64, shutdown: &lhd_app::shutdown::Shutdown) -> bool {
+    loop {
+        if shutdown.requested() {
+            return false;
+        }
+        let now = lhd_app::clock::now_utime();
+        if now >= utime {
+            return true;
+        }
+        let wait = (utime - now).min(50_000);
+        std::thread::sleep(Duration::from_micros(wait as u64));
+    }
+}
+
+/// A progress bar for `--out` runs.
+pub fn progress(total: u64, what: &str) -> indicatif::ProgressBar {
+    let pb = indicatif::ProgressBar::new(total);
+    let style = indicatif::ProgressStyle::with_template(
+        "{msg} [{bar:40}] {pos}/{len} ({per_sec}, eta {eta})",
+    )
+    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+    .progress_chars("=> ");
+    pb.set_style(style);
+    pb.set_message(what.to_string());
+    pb
+}
+
+/// Writes messages into an LCM log.
+pub struct LogOut {
+    writer: lcm_log::LogWriter<std::fs::File>,
+    path: PathBuf,
+}
+
+impl LogOut {
+    /// Creates the log (refuses to replace an existing file unless `overwrite`).
+    pub fn create(path: &Path, overwrite: bool) -> Result<Self> {
+        let writer = lcm_log::LogWriter::create(path, overwrite)
+            .with_context(|| format!("cannot create log {}", path.display()))?;
+        Ok(Self {
+            writer,
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// Appends one message.
+    pub fn write<M: lcm::Message>(&mut self, utime: i64, channel: &str, msg: &M) -> Result<()> {
+        let data = msg.encode().context("cannot encode a message")?;
+        self.writer
+            .write(utime, channel, &data)
+            .with_context(|| format!("cannot write to {}", self.path.display()))?;
+        Ok(())
+    }
+
+    /// Flushes and syncs; returns the number of events written.
+    pub fn finish(mut self) -> Result<u64> {
+        self.writer
+            .sync()
+            .with_context(|| format!("cannot flush {}", self.path.display()))?;
+        Ok(self.writer.events_written())
+    }
+}
