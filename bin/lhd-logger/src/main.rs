@@ -310,6 +310,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 )
             };
             lost_at_last_hb = lost;
+            // The heartbeat's rate is the rate of recorded messages (the logger's "loop").
             let r = rate.borrow_mut().rate_hz();
             drop(t);
             if let Err(e) = hb.publish_if_due(&lcm, health, &detail, r) {
