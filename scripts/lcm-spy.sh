@@ -24,7 +24,7 @@ while [ $# -gt 0 ]; do
         --lcm-url) url="$2"; shift 2 ;;
         --lcm-url=*) url="${1#--lcm-url=}"; shift ;;
         -l) url="$2"; shift 2 ;;
-        -h|--help) sed -n '2,13p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;;
         *) args+=("$1"); shift ;;
     esac
 done

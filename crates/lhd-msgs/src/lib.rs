@@ -38,6 +38,8 @@ pub(crate) mod corpus {
 }
 
 #[cfg(test)]
+mod bindings;
+#[cfg(test)]
 mod conformance;
 #[cfg(test)]
 mod fuzz;
