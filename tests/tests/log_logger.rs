@@ -105,14 +105,21 @@ fn rotates_by_time() {
             file.to_str().unwrap(),
         ],
     );
-    let sent = test_messages(40, 100); // 40 x 50 ms = 2 s
+    let sent = test_messages(40, 100); // 40 x 50 ms = 2 s (longer on a loaded machine)
+    let t = Instant::now();
     publish_all(&url, &sent, Duration::from_millis(50));
+    let span = t.elapsed().as_secs_f64();
     std::thread::sleep(Duration::from_millis(300));
     assert_success(&logger.interrupt(Duration::from_secs(10)), "lhd-logger");
     let files = rotated(&file);
+    // A new file with the first message after each 0.5 s.
+    let (lo, hi) = (
+        (span / 0.5).floor() as usize,
+        (span / 0.5).ceil() as usize + 1,
+    );
     assert!(
-        (3..=6).contains(&files.len()),
-        "2 s of messages with 0.5 s files gave {} files",
+        (lo..=hi).contains(&files.len()),
+        "{span:.2} s of messages with 0.5 s files gave {} files",
         files.len()
     );
     assert_eq!(read_files(&files), sent);

@@ -516,7 +516,7 @@ fn space_pauses_and_resumes_on_a_terminal() {
     let url = lcm::udpm::test_url();
     let dir = tempdir();
     let log = file_in(&dir, "keys.lcmlog");
-    log_at(&log, &[0, 500, 1000]);
+    log_at(&log, &[0, 1500, 2000]);
     let got = Collector::start(&url, "RPL_A");
     let cmd = format!(
         "{} play --lcm-url '{url}' '{}'",
@@ -533,10 +533,10 @@ fn space_pauses_and_resumes_on_a_terminal() {
     assert!(got.wait_for(1, Duration::from_secs(10)), "first message");
     let mut keys = child.stdin.take().unwrap();
     std::thread::sleep(Duration::from_millis(200));
-    keys.write_all(b" ").unwrap(); // pause at log +0.2 s
+    keys.write_all(b" ").unwrap(); // pause at about log +0.2 s
     keys.flush().unwrap();
     std::thread::sleep(Duration::from_millis(1500));
-    assert_eq!(got.count(), 1, "paused: the message due at +0.5 s is held");
+    assert_eq!(got.count(), 1, "paused: the message due at +1.5 s is held");
     keys.write_all(b" ").unwrap(); // resume
     keys.flush().unwrap();
     assert!(got.wait_for(3, Duration::from_secs(5)), "resumed");
@@ -544,8 +544,8 @@ fn space_pauses_and_resumes_on_a_terminal() {
     assert!(st.success(), "{st:?}");
     let got = got.finish();
     let t = |i: usize| got[i].at.duration_since(got[0].at).as_secs_f64();
-    // Held for the 1.5 s pause, then the original spacing continues.
-    assert!(t(1) > 1.6, "second message at +{:.2} s", t(1));
+    // Held for the 1.5 s pause (due at +3.0 s instead of +1.5 s), then the spacing continues.
+    assert!(t(1) > 2.5, "second message at +{:.2} s", t(1));
     assert!(
         (t(2) - t(1) - 0.5).abs() < 0.1,
         "{:.3} s apart",
