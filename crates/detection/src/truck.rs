@@ -184,7 +184,8 @@ fn nan_point() -> Point3<f64> {
 }
 
 impl TruckVerdict {
-    fn fault(reason: String, source_stamp_us: i64) -> TruckVerdict {
+    /// A FAULT verdict with its reason.
+    pub fn fault(reason: String, source_stamp_us: i64) -> TruckVerdict {
         TruckVerdict {
             state: State::Fault,
             clearance: f64::NAN,

@@ -49,7 +49,7 @@ impl SatResult {
     /// True when the boxes overlap or touch (`value <= 0`), and for a NaN value (boxes with
     /// NaN coordinates): unknown is never reported as separated.
     pub fn intersects(&self) -> bool {
-        !(self.value > 0.0)
+        self.value.is_nan() || self.value <= 0.0
     }
 }
 
@@ -88,6 +88,8 @@ pub struct SatFrame {
     skipped: u8,
 }
 
+// Index loops over i and j read like the formulas (i1, i2, j1, j2 are cyclic successors).
+#[allow(clippy::needless_range_loop)]
 impl SatFrame {
     /// The frame for box `a` against boxes with axes `b_axes`.
     #[inline]
