@@ -75,7 +75,7 @@ pub(crate) fn corpus_entries() -> Vec<Entry> {
     use corpus::corpus::*;
     use corpus::corpus_two::*;
     entries![
-        AllPrims, Lengths, Point, Segment, Polyline, Node, Grid, Consts, Ref, Local
+        AllPrims, Lengths, Point, Segment, Polyline, Node, Grid, Sparse, Consts, Ref, Local
     ]
 }
 

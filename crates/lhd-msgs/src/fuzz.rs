@@ -120,7 +120,7 @@ proptest! {
 
     /// Random bytes, half of them behind a valid fingerprint.
     #[test]
-    fn random_bytes_never_panic(which in 0usize..16, prefix in any::<bool>(), tail in proptest::collection::vec(any::<u8>(), 0..600)) {
+    fn random_bytes_never_panic(which in 0usize..17, prefix in any::<bool>(), tail in proptest::collection::vec(any::<u8>(), 0..600)) {
         let entries = all_entries();
         let mut bytes = Vec::new();
         if prefix {
@@ -132,7 +132,7 @@ proptest! {
 
     /// Valid messages of every type with one to four mutations.
     #[test]
-    fn mutated_messages_never_panic(seed in any::<u64>(), which in 0usize..16, muts in proptest::collection::vec(mutation(), 1..5)) {
+    fn mutated_messages_never_panic(seed in any::<u64>(), which in 0usize..17, muts in proptest::collection::vec(mutation(), 1..5)) {
         let entries = all_entries();
         let e = &entries[which % entries.len()];
         let mut bytes = (e.random_bytes)(&mut SplitMix(seed));
@@ -299,4 +299,29 @@ fn empty_rows_are_bounded() {
     g.cube = vec![vec![], vec![]];
     let bytes = g.encode().unwrap();
     assert_eq!(Grid::decode(&bytes).unwrap(), g);
+
+    // ... but a few bytes claiming more empty rows than MAX_EMPTY_ELEMENTS are refused before
+    // anything is allocated (each row would cost a Vec header).
+    use crate::corpus::corpus::Sparse;
+    let max = lcm_codec::wire::MAX_EMPTY_ELEMENTS;
+    let ok = Sparse {
+        rows: i32::try_from(max).unwrap(),
+        cols: 0,
+        v: vec![vec![]; max],
+    };
+    let bytes = ok.encode().unwrap();
+    assert_eq!(bytes.len(), 16);
+    assert_eq!(Sparse::decode(&bytes).unwrap(), ok);
+    let too_many = Sparse {
+        rows: ok.rows + 1,
+        cols: 0,
+        v: vec![vec![]; max + 1],
+    };
+    assert_eq!(
+        Sparse::decode(&too_many.encode().unwrap()).unwrap_err(),
+        DecodeError::InvalidLength {
+            field: "v",
+            length: i64::from(ok.rows + 1)
+        }
+    );
 }
