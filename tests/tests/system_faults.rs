@@ -1,0 +1,407 @@
+//! The whole system's faults (issue 8), with the real programs over multicast, each test on its
+//! own port:
+//! - a killed publisher makes its detector report FAULT within three periods, and the detector
+//!   recovers when the publisher returns;
+//! - a restarted detector resumes without a restart of the others;
+//! - garbage, truncated and wrong-type messages on every input channel, at rate, crash nothing,
+//!   are counted, and the detectors recover when the garbage stops.
+//!
+//! The LiDAR runs at half resolution here (0.5 deg, 28,800 rays) to keep two cores free enough
+//! for the timing; the detectors run their shipped configuration.
+
+mod log_util;
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use lcm::Lcm;
+use lcm_codec::Message;
+use lhd_msgs::{CollisionStatus, Heartbeat, Inclination, PointCloud, TruckPose};
+use log_util::*;
+
+const SCENARIO: &str = "wall_centre.toml";
+
+fn config(name: &str) -> String {
+    format!("{}/../config/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+fn lidar_publisher(url: &str) -> Proc {
+    let mut c = Command::new(lhd_system_tests::bin("lidar-publisher"));
+    c.args([
+        "--lcm-url",
+        url,
+        "--scenario",
+        &config(&format!("scenarios/{SCENARIO}")),
+    ])
+    .args(["--set", "lidar.azimuth_resolution_deg=0.5"])
+    .args(["--set", "lidar.elevation_resolution_deg=0.5"]);
+    Proc::spawn(&mut c, "lidar-publisher")
+}
+
+fn angle_publisher(url: &str) -> Proc {
+    let mut c = Command::new(lhd_system_tests::bin("angle-publisher"));
+    c.args([
+        "--lcm-url",
+        url,
+        "--scenario",
+        &config(&format!("scenarios/{SCENARIO}")),
+    ]);
+    Proc::spawn(&mut c, "angle-publisher")
+}
+
+fn tunnel_detector(url: &str) -> Proc {
+    let mut c = Command::new(lhd_system_tests::bin("tunnel-detector"));
+    c.args(["--lcm-url", url]);
+    Proc::spawn(&mut c, "tunnel-detector")
+}
+
+fn truck_detector(url: &str) -> Proc {
+    let mut c = Command::new(lhd_system_tests::bin("truck-detector"));
+    c.args(["--lcm-url", url]);
+    Proc::spawn(&mut c, "truck-detector")
+}
+
+/// The decoded statuses received after `since`.
+fn statuses_since(c: &Collector, since: Instant) -> Vec<(CollisionStatus, Instant)> {
+    c.snapshot()
+        .into_iter()
+        .filter(|g| g.at >= since)
+        .map(|g| {
+            (
+                CollisionStatus::decode(&g.data).expect("status decodes"),
+                g.at,
+            )
+        })
+        .collect()
+}
+
+/// Waits until a status other than FAULT arrives after `since`; returns when it arrived.
+fn wait_not_fault(
+    c: &Collector,
+    since: Instant,
+    limit: Duration,
+    what: &str,
+    procs: &mut [&mut Proc],
+) -> Instant {
+    let start = Instant::now();
+    loop {
+        if let Some((_, at)) = statuses_since(c, since)
+            .into_iter()
+            .find(|(s, _)| s.state != CollisionStatus::FAULT)
+        {
+            return at;
+        }
+        for p in procs.iter_mut() {
+            assert!(
+                p.running(),
+                "{what}: a program exited: {}",
+                p.stderr_so_far()
+            );
+        }
+        assert!(
+            start.elapsed() < limit,
+            "{what}: no non-FAULT status within {limit:?}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// The first FAULT status after `since`, with the delay from `since`.
+fn first_fault_after(
+    c: &Collector,
+    since: Instant,
+    limit: Duration,
+) -> Option<(CollisionStatus, Duration)> {
+    let start = Instant::now();
+    while start.elapsed() < limit {
+        if let Some((s, at)) = statuses_since(c, since)
+            .into_iter()
+            .find(|(s, _)| s.state == CollisionStatus::FAULT)
+        {
+            return Some((s, at - since));
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    None
+}
+
+/// SIGKILL and wait (what dropping a `Proc` does): no chance to say goodbye.
+fn kill(p: Proc) {
+    drop(p);
+}
+
+#[test]
+fn killed_publishers_give_fault_within_three_periods_and_recovery() {
+    let url = lcm::udpm::test_url();
+    let tunnel = Collector::start(&url, "TUNNEL_COLLISION");
+    let truck = Collector::start(&url, "TRUCK_COLLISION");
+    let mut td = tunnel_detector(&url);
+    let mut kd = truck_detector(&url);
+    let angles = angle_publisher(&url);
+    let lidar = lidar_publisher(&url);
+    let t0 = Instant::now();
+    wait_not_fault(
+        &tunnel,
+        t0,
+        Duration::from_secs(60),
+        "tunnel before",
+        &mut [&mut td],
+    );
+    wait_not_fault(
+        &truck,
+        t0,
+        Duration::from_secs(60),
+        "truck before",
+        &mut [&mut kd],
+    );
+
+    // The LiDAR dies: the tunnel detector has no frame for three periods (0.3 s) -> FAULT.
+    kill(lidar);
+    let killed = Instant::now();
+    let (fault, delay) = first_fault_after(&tunnel, killed, Duration::from_secs(5))
+        .expect("tunnel FAULT after the LiDAR died");
+    eprintln!(
+        "tunnel FAULT {:?} after the LiDAR was killed: {}",
+        delay, fault.fault_reason
+    );
+    // Three periods after the last frame (which came at most one period before the kill), plus
+    // scheduling slack on a loaded two-core machine.
+    assert!(
+        delay <= Duration::from_millis(300 + 400),
+        "FAULT came {delay:?} after the kill"
+    );
+    assert!(!fault.fault_reason.is_empty());
+    // It keeps saying FAULT while the LiDAR is away (never a stale CLEAR).
+    std::thread::sleep(Duration::from_millis(800));
+    let late: Vec<_> = statuses_since(&tunnel, killed + Duration::from_millis(700));
+    assert!(
+        !late.is_empty(),
+        "the detector went silent instead of reporting FAULT"
+    );
+    assert!(
+        late.iter().all(|(s, _)| s.state == CollisionStatus::FAULT),
+        "non-FAULT without a LiDAR"
+    );
+
+    // The LiDAR returns: the detector recovers.
+    let lidar = lidar_publisher(&url);
+    let back = Instant::now();
+    wait_not_fault(
+        &tunnel,
+        back,
+        Duration::from_secs(60),
+        "tunnel after the LiDAR returned",
+        &mut [&mut td],
+    );
+
+    // The angle publisher dies: the truck detector (50 Hz angles, three periods = 60 ms) and the
+    // kinematic tunnel detector both say FAULT.
+    kill(angles);
+    let killed = Instant::now();
+    let (fault, delay) = first_fault_after(&truck, killed, Duration::from_secs(5))
+        .expect("truck FAULT after the angles died");
+    eprintln!(
+        "truck FAULT {:?} after the angles were killed: {}",
+        delay, fault.fault_reason
+    );
+    assert!(
+        delay <= Duration::from_millis(60 + 400),
+        "FAULT came {delay:?} after the kill"
+    );
+    let (tfault, _) = first_fault_after(&tunnel, killed, Duration::from_secs(5))
+        .expect("kinematic tunnel FAULT without angles");
+    assert!(!tfault.fault_reason.is_empty());
+
+    let _angles = angle_publisher(&url);
+    let back = Instant::now();
+    wait_not_fault(
+        &truck,
+        back,
+        Duration::from_secs(60),
+        "truck after the angles returned",
+        &mut [&mut kd],
+    );
+    wait_not_fault(
+        &tunnel,
+        back,
+        Duration::from_secs(60),
+        "tunnel after the angles returned",
+        &mut [&mut td],
+    );
+    assert!(td.running() && kd.running());
+    drop(lidar);
+}
+
+#[test]
+fn restarted_detector_resumes_without_restarting_the_others() {
+    let url = lcm::udpm::test_url();
+    let tunnel = Collector::start(&url, "TUNNEL_COLLISION");
+    let mut angles = angle_publisher(&url);
+    let mut lidar = lidar_publisher(&url);
+    let mut td = tunnel_detector(&url);
+    let t0 = Instant::now();
+    wait_not_fault(
+        &tunnel,
+        t0,
+        Duration::from_secs(60),
+        "first detector",
+        &mut [&mut td],
+    );
+    let (pa, pl) = (angles.pid(), lidar.pid());
+
+    kill(td);
+    std::thread::sleep(Duration::from_millis(500));
+    let mut td = tunnel_detector(&url);
+    let again = Instant::now();
+    wait_not_fault(
+        &tunnel,
+        again,
+        Duration::from_secs(60),
+        "restarted detector",
+        &mut [&mut td],
+    );
+    assert!(
+        angles.running() && lidar.running(),
+        "a publisher died meanwhile"
+    );
+    assert_eq!(
+        (angles.pid(), lidar.pid()),
+        (pa, pl),
+        "publishers were restarted"
+    );
+}
+
+/// Bad messages of every kind for a channel whose real type is `M`.
+fn garbage_for<M: Message + Clone>(good: &M, i: usize) -> Vec<u8> {
+    let bytes = good.encode().expect("encodes");
+    match i % 4 {
+        // Random bytes.
+        0 => (0..(i * 37) % 200 + 1)
+            .map(|k| ((k * 131 + i * 7) % 251) as u8)
+            .collect(),
+        // Truncated.
+        1 => bytes[..bytes.len() / 2].to_vec(),
+        // Wrong type (a heartbeat).
+        2 => Heartbeat {
+            program: "intruder".into(),
+            ..Heartbeat::default()
+        }
+        .encode()
+        .expect("encodes"),
+        // Right fingerprint, corrupted body.
+        _ => {
+            let mut b = bytes.clone();
+            for x in b.iter_mut().skip(8).take(32) {
+                *x = 0xff;
+            }
+            b
+        }
+    }
+}
+
+#[test]
+fn garbage_on_every_channel_is_counted_and_crashes_nothing() {
+    let url = lcm::udpm::test_url();
+    let tunnel = Collector::start(&url, "TUNNEL_COLLISION");
+    let truck = Collector::start(&url, "TRUCK_COLLISION");
+    let beats = Collector::start(&url, "HEARTBEAT_.*");
+    let mut td = tunnel_detector(&url);
+    let mut kd = truck_detector(&url);
+    let mut angles = angle_publisher(&url);
+    let mut lidar = lidar_publisher(&url);
+    let t0 = Instant::now();
+    wait_not_fault(
+        &tunnel,
+        t0,
+        Duration::from_secs(60),
+        "tunnel before",
+        &mut [&mut td],
+    );
+    wait_not_fault(
+        &truck,
+        t0,
+        Duration::from_secs(60),
+        "truck before",
+        &mut [&mut kd],
+    );
+
+    // 3 s of garbage at 50 Hz on each input channel, beside the real traffic.
+    let cloud = PointCloud {
+        num_points: 3,
+        x: vec![1.0; 3],
+        y: vec![0.0; 3],
+        z: vec![0.0; 3],
+        ..PointCloud::default()
+    };
+    let incl = Inclination::default();
+    let pose = TruckPose {
+        orientation: [1.0, 0.0, 0.0, 0.0],
+        ..TruckPose::default()
+    };
+    let lcm = Lcm::new(Some(&url)).expect("lcm");
+    let start = Instant::now();
+    let mut sent = 0usize;
+    while start.elapsed() < Duration::from_secs(3) {
+        lcm.publish("LIDAR_POINTS", &garbage_for(&cloud, sent))
+            .expect("publish");
+        lcm.publish("LHD_ANGLES", &garbage_for(&incl, sent))
+            .expect("publish");
+        lcm.publish("TRUCK_POSE", &garbage_for(&pose, sent))
+            .expect("publish");
+        sent += 1;
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    eprintln!("sent {sent} bad messages on each of 3 channels");
+    for p in [&mut td, &mut kd, &mut angles, &mut lidar] {
+        assert!(
+            p.running(),
+            "a program died of garbage: {}",
+            p.stderr_so_far()
+        );
+    }
+    // Counted: each detector's heartbeat reports dropped/undecodable input.
+    std::thread::sleep(Duration::from_millis(1500));
+    for program in ["tunnel-detector", "truck-detector"] {
+        let last = beats
+            .snapshot()
+            .into_iter()
+            .filter_map(|g| Heartbeat::decode(&g.data).ok())
+            .filter(|h| h.program == program)
+            .last()
+            .unwrap_or_else(|| panic!("no heartbeat from {program}"));
+        let counted = last.dropped
+            + last
+                .counter_names
+                .iter()
+                .zip(&last.counter_values)
+                .filter(|(n, _)| {
+                    n.contains("undecodable") || n.contains("rejected") || n.contains("bad")
+                })
+                .map(|(_, v)| *v)
+                .sum::<i64>();
+        eprintln!(
+            "{program}: dropped {} counters {:?} {:?}",
+            last.dropped, last.counter_names, last.counter_values
+        );
+        assert!(
+            counted >= sent as i64 / 2,
+            "{program} counted {counted} of {sent}+ bad messages"
+        );
+    }
+    // And they recover once the garbage stops.
+    let after = Instant::now();
+    wait_not_fault(
+        &tunnel,
+        after,
+        Duration::from_secs(60),
+        "tunnel after garbage",
+        &mut [&mut td],
+    );
+    wait_not_fault(
+        &truck,
+        after,
+        Duration::from_secs(60),
+        "truck after garbage",
+        &mut [&mut kd],
+    );
+}
