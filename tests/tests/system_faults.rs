@@ -366,8 +366,7 @@ fn garbage_on_every_channel_is_counted_and_crashes_nothing() {
             .snapshot()
             .into_iter()
             .filter_map(|g| Heartbeat::decode(&g.data).ok())
-            .filter(|h| h.program == program)
-            .last()
+            .rfind(|h| h.program == program)
             .unwrap_or_else(|| panic!("no heartbeat from {program}"));
         let counted = last.dropped
             + last
