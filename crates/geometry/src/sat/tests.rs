@@ -412,3 +412,19 @@ fn edge_edge_separation_is_found() {
     assert!((s.value - 0.1).abs() < 1e-12, "{s:?}");
     assert!((distance_obb_obb(&a, &b) - 0.1).abs() < 1e-9);
 }
+
+/// Where SAT and the exact distance differ: boxes apart along a diagonal. The SAT finds the
+/// largest separation along one candidate axis (0.4 here), a lower bound; the exact distance
+/// is the diagonal (0.5).
+#[test]
+fn sat_is_only_a_lower_bound_off_the_axes() {
+    let a = Obb::from_min_max(Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 1.0, 1.0));
+    let b = Obb::from_min_max(Point3::new(1.3, 1.4, 0.0), Point3::new(2.0, 2.0, 1.0));
+    let s = sat_obb_obb(&a, &b);
+    assert!((s.value - 0.4).abs() < 1e-12);
+    assert!((distance_obb_obb(&a, &b) - 0.5).abs() < 1e-9);
+    // Face to face, they agree.
+    let c = Obb::from_min_max(Point3::new(1.3, 0.2, 0.0), Point3::new(2.0, 0.8, 1.0));
+    assert!((sat_obb_obb(&a, &c).value - 0.3).abs() < 1e-12);
+    assert!((distance_obb_obb(&a, &c) - 0.3).abs() < 1e-9);
+}
