@@ -89,8 +89,9 @@ pub struct KinematicConfig {
     pub machine_margin: f64,
     /// Fewer bucket voxels than this: the bucket is not seen, FAULT. Default 10.
     pub min_bucket_voxels: usize,
-    /// Environment = voxels of clusters with at least this many voxels (1 = every non-noise
-    /// voxel; larger values drop dust clusters at the risk of ignoring small rocks). Default 1.
+    /// Environment = the voxels outside the LHD's volumes of DBSCAN clusters with at least this
+    /// many voxels outside those volumes. Dust stuck to the bucket's cluster, and dust clusters,
+    /// stay below it; a wall (even one the bucket merged with) is far above. Default 10.
     pub min_environment_cluster: usize,
 }
 
@@ -100,7 +101,7 @@ impl Default for KinematicConfig {
             bucket_margin: 0.05,
             machine_margin: 0.1,
             min_bucket_voxels: 10,
-            min_environment_cluster: 1,
+            min_environment_cluster: 10,
         }
     }
 }
@@ -327,6 +328,9 @@ pub struct Prediction {
     pub machine: Vec<Obb>,
     /// The tooth tip in the LHD base frame B, when known.
     pub tooth_tip_base: Option<Point3<f64>>,
+    /// Vertices whose convex hull is the bucket (its key points), in the LiDAR frame: the
+    /// model the kinematic mode also measures against, seen or not.
+    pub bucket_vertices: Vec<Point3<f64>>,
 }
 
 /// What the detector knows about the bucket's pose for this frame.
@@ -395,8 +399,15 @@ pub struct TunnelResult {
     pub fault: Option<FaultReason>,
     /// Clearance (metres), after refinement and margin; NaN in FAULT.
     pub clearance: f64,
-    /// The voxel-level clearance before refinement; NaN when not computed.
+    /// The voxel-level clearance between observed bucket and environment, before refinement;
+    /// NaN when not computed.
     pub voxel_clearance: f64,
+    /// The observed clearance after refinement (bucket points to environment points).
+    pub observed_clearance: f64,
+    /// Kinematic mode: the clearance between the predicted bucket (convex hull of its key
+    /// points) and the environment points, refined on original points; NaN otherwise, +inf
+    /// when no environment point is within `refine_below`.
+    pub model_clearance: f64,
     /// Closest bucket point and environment point (LiDAR frame).
     pub closest: Option<(Point, Point)>,
     /// Counts after each stage.
@@ -419,6 +430,8 @@ impl TunnelResult {
             fault: Some(reason),
             clearance: f64::NAN,
             voxel_clearance: f64::NAN,
+            observed_clearance: f64::NAN,
+            model_clearance: f64::NAN,
             closest: None,
             counts: StageCounts::default(),
             times: StageTimes::default(),
@@ -565,6 +578,7 @@ impl TunnelDetector {
         r.closest = Some((pair.query, pair.target));
         r.times.distance_us = us(t);
 
+        let members = grid.members();
         if cfg.distance.refine && d_v < cfg.distance.refine_below {
             let t = Instant::now();
             let radius = d_v + 4.0 * cfg.delta();
@@ -580,7 +594,6 @@ impl TunnelDetector {
                 }
             }
             let rad = radius as f32 * 1.0001;
-            let members = grid.members();
             let mut ob: Vec<Point> = Vec::new();
             for &i in &cand_b {
                 ob.extend(
@@ -603,8 +616,80 @@ impl TunnelDetector {
             }
             r.times.refine_us = us(t);
         }
+        r.observed_clearance = clearance;
+        if let BucketPose::Predicted(p) = pose
+            && cfg.mode == Mode::Kinematic
+        {
+            let t = Instant::now();
+            if let Some((d, b, e)) = self.model_distance(p, &members, &f.points, &env, &env_ids) {
+                r.model_clearance = d;
+                if d < clearance {
+                    clearance = d;
+                    r.closest = Some((b, e));
+                }
+            } else {
+                r.model_clearance = f64::INFINITY;
+            }
+            r.times.refine_us += us(t);
+        }
         r.clearance = clearance - cfg.distance.margin;
         Ok(())
+    }
+
+    /// Distance from the predicted bucket (convex hull of its vertices) to the environment:
+    /// voxels within `refine_below` of the hull's bounding box first, then the original points
+    /// of the voxels that can hold the minimum (an original lies within `delta` of its voxel's
+    /// centroid, so voxels farther than `d_voxel + 2 delta` cannot). Returns the distance, the
+    /// closest point on the hull and the environment point, or `None` when no environment voxel
+    /// is that close.
+    fn model_distance(
+        &self,
+        p: &Prediction,
+        members: &lhd_pointcloud::voxel::VoxelMembers,
+        originals: &[Point],
+        env: &[Point],
+        env_ids: &[usize],
+    ) -> Option<(f64, Point, Point)> {
+        use parry3d_f64::query::PointQuery;
+        let hull = parry3d_f64::shape::ConvexPolyhedron::from_convex_hull(&p.bucket_vertices)?;
+        let reach = self.cfg.distance.refine_below + self.cfg.delta();
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for v in &p.bucket_vertices {
+            for k in 0..3 {
+                lo[k] = lo[k].min(v[k] - reach);
+                hi[k] = hi[k].max(v[k] + reach);
+            }
+        }
+        let to_p3 = |q: &Point| Point3::new(q[0] as f64, q[1] as f64, q[2] as f64);
+        let near: Vec<(usize, f64)> = env
+            .iter()
+            .enumerate()
+            .filter(|(_, q)| (0..3).all(|k| (q[k] as f64) >= lo[k] && (q[k] as f64) <= hi[k]))
+            .map(|(j, q)| (j, hull.distance_to_local_point(&to_p3(q), true)))
+            .filter(|&(_, d)| d <= reach)
+            .collect();
+        let d_v = near.iter().map(|x| x.1).fold(f64::INFINITY, f64::min);
+        if !d_v.is_finite() {
+            return None;
+        }
+        let cut = d_v + 2.0 * self.cfg.delta();
+        let mut best: Option<(f64, Point)> = None;
+        for &(j, d) in &near {
+            if d > cut {
+                continue;
+            }
+            for &i in members.of(env_ids[j]) {
+                let q = originals[i as usize];
+                let di = hull.distance_to_local_point(&to_p3(&q), true);
+                if best.is_none_or(|b| di < b.0) {
+                    best = Some((di, q));
+                }
+            }
+        }
+        let (d, q) = best?;
+        let proj = hull.project_local_point(&to_p3(&q), true).point;
+        Some((d, [proj.x as f32, proj.y as f32, proj.z as f32], q))
     }
 
     fn segment_kinematic(
@@ -614,12 +699,11 @@ impl TunnelDetector {
         p: &Prediction,
     ) -> Result<Vec<Role>, FaultReason> {
         let k = &self.cfg.kinematic;
-        let sizes = clusters.sizes();
         let mut n_bucket = 0;
-        let roles: Vec<Role> = voxels
+        // First the volumes; `Other` for now for everything outside them.
+        let mut roles: Vec<Role> = voxels
             .iter()
-            .zip(clusters.labels())
-            .map(|(v, &l)| {
+            .map(|v| {
                 let q = Point3::new(v[0] as f64, v[1] as f64, v[2] as f64);
                 if p.bucket.contains_point(&q, k.bucket_margin) {
                     n_bucket += 1;
@@ -630,13 +714,28 @@ impl TunnelDetector {
                     .any(|m| m.contains_point(&q, k.machine_margin))
                 {
                     Role::Machine
-                } else if l != NOISE && sizes[l as usize] >= k.min_environment_cluster {
-                    Role::Environment
                 } else {
                     Role::Other
                 }
             })
             .collect();
+        // A cluster is environment when enough of it lies outside the LHD's volumes: dust and
+        // stray bucket returns stuck to the bucket's own cluster are not (they would read as an
+        // obstacle at a few centimetres), while a wall the bucket has merged with is.
+        let mut outside = vec![0usize; clusters.num_clusters()];
+        for (role, &l) in roles.iter().zip(clusters.labels()) {
+            if *role == Role::Other && l != NOISE {
+                outside[l as usize] += 1;
+            }
+        }
+        for (role, &l) in roles.iter_mut().zip(clusters.labels()) {
+            if *role == Role::Other
+                && l != NOISE
+                && outside[l as usize] >= k.min_environment_cluster
+            {
+                *role = Role::Environment;
+            }
+        }
         if n_bucket < k.min_bucket_voxels {
             return Err(FaultReason::BucketNotSeen {
                 voxels: n_bucket,
@@ -720,6 +819,7 @@ impl MachineModel {
             bucket,
             machine,
             tooth_tip_base: Some(pose.tooth_tip),
+            bucket_vertices: pose.key_points.iter().map(|k| t_lb * k).collect(),
         })
     }
 }
@@ -845,10 +945,12 @@ mod tests {
     }
 
     fn prediction(b: &SceneBox) -> Prediction {
+        let bucket = Obb::new(&b.pose, b.half);
         Prediction {
-            bucket: Obb::new(&b.pose, b.half),
+            bucket,
             machine: Vec::new(),
             tooth_tip_base: None,
+            bucket_vertices: bucket.vertices().to_vec(),
         }
     }
 
@@ -973,10 +1075,11 @@ mod tests {
             };
             let (want, _, _) =
                 reference::closest_pair(&of(Role::Bucket), &of(Role::Environment)).unwrap();
+            assert!(r.clearance <= r.observed_clearance);
             assert!(
-                (r.clearance - want).abs() < 1e-12,
+                (r.observed_clearance - want).abs() < 1e-12,
                 "gap {gap}: {} vs {want}",
-                r.clearance
+                r.observed_clearance
             );
         }
     }
@@ -1022,10 +1125,12 @@ mod tests {
                 "gap {gap}: clearance {} {:?}",
                 r.clearance, r.fault
             );
-            // Beyond the bucket margin plus a voxel, the clearance is the gap.
+            // Beyond the bucket margin plus a voxel, the clearance is the true one: the gap, or
+            // the floor 0.7 m under the bucket (hidden behind the bucket from the LiDAR, but
+            // the model's distance sees the floor around it).
             if gap >= 0.15 {
                 assert!(
-                    (r.clearance - gap).abs() < 0.03,
+                    (r.clearance - gap.min(0.7)).abs() < 0.03,
                     "gap {gap}: {}",
                     r.clearance
                 );

@@ -1,0 +1,184 @@
+//! The detector on the simulator's frames (crate `lhd-sim`, `config/sim.toml`, the shipped
+//! scenarios), judged frame by frame against the simulator's exact truth, in both segmentation
+//! modes: the paper's three wall scenarios and the near-contact pass.
+
+use std::path::Path;
+
+use lhd_detection::State;
+use lhd_detection::tunnel::{
+    BucketPose, MachineModel, Mode, TunnelConfig, TunnelDetector, TunnelResult,
+};
+use lhd_kinematics::{Inclinations, MachineConfig};
+use lhd_sim::{Scenario, ScenarioFile, SimConfig, Simulation};
+
+fn config_dir() -> &'static Path {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../config"))
+}
+
+fn read<T: serde::de::DeserializeOwned>(name: &str) -> T {
+    let p = config_dir().join(name);
+    toml::from_str(&std::fs::read_to_string(&p).unwrap())
+        .unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// Per frame: (t, truth clearance, paper result, kinematic result).
+fn run(scenario: &str, every: usize) -> Vec<(f64, f64, String, TunnelResult, TunnelResult)> {
+    let cfg: SimConfig = read("sim.toml");
+    let file: ScenarioFile = read(&format!("scenarios/{scenario}.toml"));
+    let sc = Scenario::new(file, cfg.scene.truck_pose).unwrap();
+    let sim = Simulation::new(cfg, sc, 7).unwrap();
+    let machine: MachineConfig = read("machine.toml");
+    let model = MachineModel::from_config(&machine).unwrap();
+    let paper = TunnelDetector::new(TunnelConfig {
+        mode: Mode::Paper,
+        ..TunnelConfig::default()
+    })
+    .unwrap();
+    let kin = TunnelDetector::new(TunnelConfig::default()).unwrap();
+    let period = sim.lidar_period();
+    let n = (sim.duration() / period).floor() as usize;
+    let mut out = Vec::new();
+    for k in (0..=n).step_by(every) {
+        let t = k as f64 * period;
+        let frame = sim.lidar_frame(t);
+        let tt = sim.truth(t).tunnel;
+        let truth = tt.distance;
+        let s = sim.inclinations(t);
+        let incl = Inclinations {
+            boom: s.boom,
+            bucket: s.bucket,
+            chassis_pitch: s.pitch,
+            chassis_roll: s.roll,
+        };
+        let p = paper.judge(&frame.points, BucketPose::NotUsed);
+        let prediction = model.predict(&incl).unwrap();
+        let q = kin.judge(&frame.points, BucketPose::Predicted(&prediction));
+        out.push((t, truth, tt.part, p, q));
+    }
+    out
+}
+
+/// The state the truth calls for, or `None` within `tol` of a threshold (either side is right).
+fn expected(truth: f64, tol: f64) -> Option<State> {
+    let th = lhd_detection::Thresholds::default();
+    if (truth - th.collision).abs() < tol || (truth - th.warning).abs() < tol {
+        None
+    } else {
+        Some(th.classify(truth))
+    }
+}
+
+fn report(name: &str, rows: &[(f64, f64, String, TunnelResult, TunnelResult)]) {
+    for (t, truth, part, p, q) in rows {
+        eprintln!(
+            "{name} t={t:5.1} truth {truth:6.3} {part:10} | paper {:9} {:6.3} sizes {:?} | kinematic {:9} {:6.3} (obs {:6.3} model {:6.3}) bucket {} {:?}",
+            p.state.name(),
+            p.clearance,
+            p.counts.largest,
+            q.state.name(),
+            q.clearance,
+            q.observed_clearance,
+            q.model_clearance,
+            q.counts.bucket,
+            q.fault
+        );
+    }
+}
+
+fn severity(s: State) -> u8 {
+    match s {
+        State::Clear => 0,
+        State::Warning => 1,
+        State::Collision => 2,
+        State::Fault => 3,
+    }
+}
+
+/// Frames where `r` says less than the truth calls for (a miss), and more (a false alarm).
+fn misses_and_false_alarms(
+    rows: &[(f64, f64, String, TunnelResult, TunnelResult)],
+    pick: impl Fn(&(f64, f64, String, TunnelResult, TunnelResult)) -> &TunnelResult,
+) -> (Vec<f64>, Vec<f64>) {
+    let (mut miss, mut false_alarm) = (Vec::new(), Vec::new());
+    for row in rows {
+        if let Some(want) = expected(row.1, 0.04) {
+            let got = pick(row).state;
+            if severity(got) < severity(want) {
+                miss.push(row.0);
+            } else if severity(got) > severity(want) {
+                false_alarm.push(row.0);
+            }
+        }
+    }
+    (miss, false_alarm)
+}
+
+#[test]
+fn paper_scenarios_one_and_three_walls_are_judged_frame_by_frame() {
+    for name in ["wall_left", "wall_right"] {
+        let rows = run(name, 5);
+        report(name, &rows);
+        let (miss, fa) = misses_and_false_alarms(&rows, |r| &r.4);
+        eprintln!("{name}: kinematic misses at {miss:?}, false alarms at {fa:?}");
+        assert!(
+            miss.is_empty(),
+            "{name}: kinematic mode missed at t = {miss:?}"
+        );
+        assert!(
+            fa.len() <= 2,
+            "{name}: kinematic false alarms at t = {fa:?}"
+        );
+        let (miss, fa) = misses_and_false_alarms(&rows, |r| &r.3);
+        eprintln!("{name}: paper misses at {miss:?}, false alarms at {fa:?}");
+    }
+}
+
+#[test]
+fn paper_scenario_two_centre_is_judged_where_the_nearest_surface_is_visible() {
+    let rows = run("wall_centre", 5);
+    report("wall_centre", &rows);
+    // With the boom down (t < 2 s, t > 18 s) the nearest surface is the floor under the bucket,
+    // hidden from the LiDAR by the bucket and beyond the 7 m range filter ahead of it: neither
+    // mode can see it (both report about 0.9-1.0 m for a true 0.25-0.45 m). Judged: the frames
+    // whose nearest part is the roof or a wall.
+    let visible: Vec<_> = rows.iter().filter(|r| r.2 != "floor").cloned().collect();
+    assert!(visible.len() > 20);
+    let (miss, fa) = misses_and_false_alarms(&visible, |r| &r.4);
+    assert!(
+        miss.is_empty() && fa.is_empty(),
+        "kinematic misses {miss:?} false alarms {fa:?}"
+    );
+}
+
+#[test]
+fn near_contact_shows_the_paper_modes_failure_and_the_kinematic_modes_alarm() {
+    let rows = run("near_contact", 2);
+    report("near_contact", &rows);
+    let close: Vec<_> = rows.iter().filter(|r| r.1 < 0.1).collect();
+    assert!(close.len() >= 4);
+    for (t, truth, _, paper, kin) in close.iter().map(|r| (r.0, r.1, &r.2, &r.3, &r.4)) {
+        // The paper's segmentation measures from the wrong segment: never an alarm here.
+        assert_ne!(paper.state, State::Collision, "t={t}");
+        // The kinematic mode measures from the predicted bucket: always closer to the truth.
+        assert!(
+            kin.clearance < paper.clearance - 0.1,
+            "t={t}: {} vs {}",
+            kin.clearance,
+            paper.clearance
+        );
+        assert!(
+            kin.clearance >= truth - 0.03,
+            "t={t}: {} below truth {truth}",
+            kin.clearance
+        );
+    }
+    // At the closest approach the kinematic mode raises COLLISION.
+    let closest = rows.iter().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap();
+    assert_eq!(
+        closest.4.state,
+        State::Collision,
+        "t={}: {}",
+        closest.0,
+        closest.4.clearance
+    );
+}
