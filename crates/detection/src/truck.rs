@@ -386,39 +386,23 @@ impl TruckDetector {
                 return TruckVerdict::fault(p, stamp);
             }
         }
-        let t_bt = match (self.fixed_pose, truck_pose) {
-            (Some(p), _) => p,
-            (None, None) => return TruckVerdict::fault("no TRUCK_POSE received".into(), stamp),
-            (None, Some(tp)) => {
-                if !self.pose_fresh.is_fresh(tp.stamp_us, now_us) {
-                    return TruckVerdict::fault(
-                        format!(
-                            "TRUCK_POSE stale: age {:.1} ms, limit {:.1} ms",
-                            (now_us - tp.stamp_us) as f64 / 1e3,
-                            self.pose_fresh.max_age_us as f64 / 1e3
-                        ),
-                        stamp,
-                    );
-                }
-                if let Some(p) = status_problem(
-                    "truck pose",
-                    tp.status,
-                    self.cfg.accept_uncertain_truck_pose,
-                    "UNCERTAIN",
-                ) {
-                    return TruckVerdict::fault(p, stamp);
-                }
-                let finite = tp.t_bt.translation.vector.iter().all(|v| v.is_finite())
-                    && tp.t_bt.rotation.coords.iter().all(|v| v.is_finite());
-                if !finite {
-                    return TruckVerdict::fault("truck pose is not finite".into(), stamp);
-                }
-                tp.t_bt
-            }
-        };
         let cands = match self.device.joint_angle_candidates(&a.inclinations) {
             Ok(c) => c,
             Err(e) => return TruckVerdict::fault(format!("inclinations unusable: {e}"), stamp),
+        };
+        let t_bt = match self.truck_pose_in(truck_pose, now_us) {
+            Ok(t) => t,
+            Err(reason) => {
+                // The bucket's pose is known: report the tooth tip even though the truck is not.
+                let mut v = TruckVerdict::fault(reason, stamp);
+                if let [q] = cands.as_slice() {
+                    let (_, k) = self.device.frames(q);
+                    v.tooth_tip = k * self.device.tooth_tip_local();
+                    v.joint_angles = Some(*q);
+                }
+                v.candidates = cands.as_slice().len();
+                return v;
+            }
         };
         let mut parts = Vec::with_capacity(self.truck.parts().len());
         self.truck.boxes_in(&t_bt, &mut parts);
@@ -447,6 +431,41 @@ impl TruckDetector {
         };
         v.candidates = cands.as_slice().len();
         v
+    }
+
+    /// The truck pose to use at `now_us`, or why there is none.
+    fn truck_pose_in(
+        &self,
+        truck_pose: Option<&TruckPoseSample>,
+        now_us: i64,
+    ) -> Result<Isometry3<f64>, String> {
+        match (self.fixed_pose, truck_pose) {
+            (Some(p), _) => Ok(p),
+            (None, None) => Err("no TRUCK_POSE received".into()),
+            (None, Some(tp)) => {
+                if !self.pose_fresh.is_fresh(tp.stamp_us, now_us) {
+                    return Err(format!(
+                        "TRUCK_POSE stale: age {:.1} ms, limit {:.1} ms",
+                        (now_us - tp.stamp_us) as f64 / 1e3,
+                        self.pose_fresh.max_age_us as f64 / 1e3
+                    ));
+                }
+                if let Some(p) = status_problem(
+                    "truck pose",
+                    tp.status,
+                    self.cfg.accept_uncertain_truck_pose,
+                    "UNCERTAIN",
+                ) {
+                    return Err(p);
+                }
+                let finite = tp.t_bt.translation.vector.iter().all(|v| v.is_finite())
+                    && tp.t_bt.rotation.coords.iter().all(|v| v.is_finite());
+                if !finite {
+                    return Err("truck pose is not finite".into());
+                }
+                Ok(tp.t_bt)
+            }
+        }
     }
 
     fn judge_pose(

@@ -220,6 +220,16 @@ fn missing_stale_and_bad_inputs_are_fault() {
     };
     fault(None, Some(&p), NOW, "no LHD_ANGLES");
     fault(Some(&a), None, NOW, "no TRUCK_POSE");
+    // Without a truck the bucket's pose is still known and reported.
+    let v = d.judge(Some(&a), None, NOW);
+    let tip = d
+        .device()
+        .pose(&JointAngles {
+            boom: 0.5,
+            bucket: -0.5,
+        })
+        .tooth_tip;
+    assert!((v.tooth_tip - tip).norm() < 1e-9, "{v:?}");
     // Three periods of 20 ms: 60 ms.
     fault(Some(&a), Some(&p), a.stamp_us + 60_001, "LHD_ANGLES stale");
     assert_ne!(
