@@ -358,6 +358,8 @@ fn verdicts_are_consistent_on_random_poses() {
             .unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let mut states = [0usize; 4];
+    let mut gaps = Vec::new();
+    let (mut box_only_overlap, mut penetrating) = (0usize, 0usize);
     for _ in 0..3000 {
         let q = JointAngles {
             boom: rng.random_range(-0.5..0.85),
@@ -384,8 +386,17 @@ fn verdicts_are_consistent_on_random_poses() {
         }
         if v.sat_value > 0.0 {
             assert!(v.clearance >= v.sat_value - 1e-9, "{v:?}");
+            if v.clearance < 1.0 {
+                gaps.push(v.clearance - v.sat_value);
+            }
         } else {
             assert_ne!(v.state, State::Clear, "{v:?}");
+            if v.clearance > 0.0 {
+                box_only_overlap += 1;
+            }
+        }
+        if v.clearance < 0.0 {
+            penetrating += 1;
         }
         if v.candidates == 1 {
             // The angles the detector used (near the fold the two solutions merge into their
@@ -415,6 +426,15 @@ fn verdicts_are_consistent_on_random_poses() {
             assert!((v.tooth_tip - d.device().pose(&q).tooth_tip).norm() < 1e-12);
         }
     }
+    gaps.sort_by(f64::total_cmp);
+    eprintln!(
+        "states {states:?}; SAT overlap but hull clear: {box_only_overlap}, hull penetrating: \
+         {penetrating}; exact - SAT (separated, clearance < 1 m): median {:.3} m, max {:.3} m \
+         over {}",
+        gaps[gaps.len() / 2],
+        gaps[gaps.len() - 1],
+        gaps.len()
+    );
     // The sweep covers every non-fault state.
     assert!(
         states[0] > 100 && states[1] > 50 && states[2] > 50,
