@@ -37,7 +37,7 @@ use std::time::Instant;
 use lhd_geometry::Obb;
 use lhd_kinematics::{Inclinations, KinematicsError, MachineConfig, WorkingDevice};
 use lhd_pointcloud::nearest::{NearestIndex, closest_pair_indexed};
-use lhd_pointcloud::{DbscanParams, NOISE, Point, closest_pair, dbscan, range_filter, voxel_grid};
+use lhd_pointcloud::{DbscanParams, NOISE, Point, dbscan, range_filter, voxel_grid};
 use nalgebra::{Isometry3, Point3};
 use serde::Deserialize;
 
@@ -581,7 +581,22 @@ impl TunnelDetector {
         let members = grid.members();
         if cfg.distance.refine && d_v < cfg.distance.refine_below {
             let t = Instant::now();
-            let radius = d_v + 4.0 * cfg.delta();
+            // An upper bound first: the exact minimum over the originals of the closest voxel
+            // pair. Voxel pairs whose centroids are more than U + 2 delta apart cannot beat it.
+            let (vb, vt) = (bucket_ids[pair.query_index], env_ids[pair.target_index]);
+            let mut upper = (f64::INFINITY, pair.query, pair.target);
+            for &a in members.of(vb) {
+                for &b in members.of(vt) {
+                    let (pa, pb) = (f.points[a as usize], f.points[b as usize]);
+                    let d = lhd_pointcloud::dist2(&pa, &pb).sqrt();
+                    if d < upper.0 {
+                        upper = (d, pa, pb);
+                    }
+                }
+            }
+            clearance = upper.0;
+            r.closest = Some((upper.1, upper.2));
+            let radius = upper.0 + 2.0 * cfg.delta();
             let cand_b: Vec<usize> = (0..bucket.len())
                 .filter(|&i| index.nearest_within(&bucket[i], radius).is_some())
                 .collect();
@@ -610,7 +625,11 @@ impl TunnelDetector {
                 }
             }
             r.counts.refined = (ob.len(), ot.len());
-            if let Some(pair) = closest_pair(&ob, &ot) {
+            // Original points are dense: a fine index.
+            let fine = NearestIndex::with_cell(&ot, 0.05);
+            if let Some(pair) = closest_pair_indexed(&ob, &fine)
+                && pair.distance < clearance
+            {
                 clearance = pair.distance;
                 r.closest = Some((pair.query, pair.target));
             }

@@ -1,0 +1,92 @@
+//! The whole detector (range filter, voxel grid, DBSCAN, segmentation, distance, refinement) on
+//! the default simulated frame: `config/sim.toml`, scenario `wall_left` at t = 0 (480 x 240 rays,
+//! 115,200 rays cast), in both segmentation modes.
+//!
+//! Two measurements of each: `wall` (criterion's usual wall-clock time) and `cpu` (this thread's
+//! CPU time from `getrusage(RUSAGE_THREAD)`), because on a shared 2-core machine the wall time
+//! includes waiting for the CPU. Stage times (µs) of one run are printed to stderr.
+//!
+//! `cargo bench -p tunnel-detector --bench detector`
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use lhd_detection::tunnel::{BucketPose, MachineModel, Mode, TunnelConfig, TunnelDetector};
+use lhd_kinematics::{Inclinations, MachineConfig};
+use lhd_sim::{Scenario, ScenarioFile, SimConfig, Simulation};
+
+fn read<T: serde::de::DeserializeOwned>(name: &str) -> T {
+    let p = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../config")).join(name);
+    toml::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap()
+}
+
+fn thread_cpu() -> Duration {
+    use nix::sys::resource::{UsageWho, getrusage};
+    let u = getrusage(UsageWho::RUSAGE_THREAD).expect("getrusage");
+    let t = u.user_time();
+    let s = u.system_time();
+    Duration::from_micros(
+        (t.tv_sec() * 1_000_000 + t.tv_usec() + s.tv_sec() * 1_000_000 + s.tv_usec()) as u64,
+    )
+}
+
+fn bench(c: &mut Criterion) {
+    let cfg: SimConfig = read("sim.toml");
+    let file: ScenarioFile = read("scenarios/wall_left.toml");
+    let sc = Scenario::new(file, cfg.scene.truck_pose).unwrap();
+    let sim = Simulation::new(cfg, sc, 7).unwrap();
+    let frame = sim.lidar_frame(0.0);
+    let s = sim.inclinations(0.0);
+    let incl = Inclinations {
+        boom: s.boom,
+        bucket: s.bucket,
+        chassis_pitch: s.pitch,
+        chassis_roll: s.roll,
+    };
+    let model = MachineModel::from_config(&read::<MachineConfig>("machine.toml")).unwrap();
+    let prediction = model.predict(&incl).unwrap();
+    eprintln!(
+        "default simulated frame: {} rays, {} returns",
+        frame.rays,
+        frame.points.len()
+    );
+
+    let mut grp = c.benchmark_group("detector_default_sim_frame");
+    for mode in [Mode::Paper, Mode::Kinematic] {
+        let det = TunnelDetector::new(TunnelConfig {
+            mode,
+            ..TunnelConfig::default()
+        })
+        .unwrap();
+        let pose = match mode {
+            Mode::Paper => BucketPose::NotUsed,
+            Mode::Kinematic => BucketPose::Predicted(&prediction),
+        };
+        let r = det.judge(&frame.points, pose);
+        eprintln!(
+            "{mode:?}: {} clearance {:.3}; counts {:?}; stage times {:?}",
+            r.state, r.clearance, r.counts, r.times
+        );
+        let name = format!("{mode:?}").to_lowercase();
+        grp.bench_function(format!("{name}/wall"), |b| {
+            b.iter(|| det.judge(&frame.points, pose))
+        });
+        grp.bench_function(format!("{name}/cpu"), |b| {
+            b.iter_custom(|iters| {
+                let t0 = thread_cpu();
+                let w0 = Instant::now();
+                for _ in 0..iters {
+                    std::hint::black_box(det.judge(&frame.points, pose));
+                }
+                let cpu = thread_cpu() - t0;
+                // getrusage ticks coarsely on some kernels: never report less than nothing.
+                if cpu.is_zero() { w0.elapsed() } else { cpu }
+            })
+        });
+    }
+    grp.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
