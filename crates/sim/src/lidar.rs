@@ -174,6 +174,8 @@ pub struct Lidar {
     /// Unit ray directions in `L`, row (elevation) major.
     dirs: Vec<Vector3<f64>>,
     n_az: usize,
+    /// Range of every ray to the bodies rigid with the sensor, and their label.
+    rigid: Option<(Vec<f64>, Hit)>,
 }
 
 impl Lidar {
@@ -211,7 +213,25 @@ impl Lidar {
             mount,
             dirs,
             n_az,
+            rigid: None,
         }
+    }
+
+    /// Attaches a body that is rigid with the sensor (the machine's frame, given in `B` like the
+    /// mount): its range along every ray is computed once here, and scans start from it instead
+    /// of casting against it again.
+    pub fn attach_rigid(&mut self, mesh_in_base: &TriMesh, hit: Hit) {
+        let o = Point3::from(self.mount.translation.vector);
+        let ranges = self
+            .dirs
+            .iter()
+            .map(|d| {
+                let dir = self.mount.rotation * d;
+                cast_ray_mesh(mesh_in_base, &o, &dir, self.config.max_range)
+                    .unwrap_or(f64::INFINITY)
+            })
+            .collect();
+        self.rigid = Some((ranges, hit));
     }
 
     /// `T_BL`.
@@ -242,11 +262,26 @@ impl Lidar {
         dir_l: &Vector3<f64>,
         targets: &[Prepared<'_>],
     ) -> Option<(f64, Hit)> {
+        self.cast_from(
+            lidar_in_world,
+            dir_l,
+            targets,
+            (self.config.max_range, None),
+        )
+    }
+
+    /// As [`cast_exact`](Self::cast_exact), starting from a known hit (range and label) that only
+    /// a nearer surface can replace.
+    fn cast_from(
+        &self,
+        lidar_in_world: &Isometry3<f64>,
+        dir_l: &Vector3<f64>,
+        targets: &[Prepared<'_>],
+        (mut best, mut label): (f64, Option<Hit>),
+    ) -> Option<(f64, Hit)> {
         let origin = Point3::from(lidar_in_world.translation.vector);
         let dir = lidar_in_world.rotation * dir_l;
         let inv_dir = Vector3::new(1.0 / dir.x, 1.0 / dir.y, 1.0 / dir.z);
-        let mut best = self.config.max_range;
-        let mut label = None;
         for t in targets {
             // World bounding box first: most rays miss most bodies.
             if !slab_hit(&t.lo, &t.hi, &origin, &dir, &inv_dir, best) {
@@ -306,12 +341,18 @@ impl Lidar {
                 let mut pts = Vec::with_capacity(dirs.len());
                 let mut hits = Vec::with_capacity(dirs.len());
                 let mut none = 0;
-                for d in dirs {
+                for (col, d) in dirs.iter().enumerate() {
+                    let init = match &self.rigid {
+                        Some((r, h)) if r[row * self.n_az + col] < c.max_range => {
+                            (r[row * self.n_az + col], Some(*h))
+                        }
+                        _ => (c.max_range, None),
+                    };
                     // Fixed number of draws per ray keeps rays independent of each other's outcome.
                     let u_drop: f64 = rng.random();
                     let u_dust: f64 = rng.random();
                     let n: f64 = StandardNormal.sample(&mut rng);
-                    let surface = self.cast_exact(lidar_in_world, d, &prepared);
+                    let surface = self.cast_from(lidar_in_world, d, &prepared, init);
                     let reach = surface.map_or(c.max_range, |(r, _)| r);
                     let mut ret = surface;
                     if c.dust_density > 0.0 {

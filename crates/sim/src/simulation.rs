@@ -57,7 +57,9 @@ impl Simulation {
         let scene = Scene::new(&config.scene)?;
         let lhd = LhdModel::new(&config.lhd)?;
         let truck = TruckModel::new(&config.truck)?;
-        let lidar = Lidar::new(&config.lidar);
+        let mut lidar = Lidar::new(&config.lidar);
+        // The front and rear frames move with the sensor: their returns are the same every scan.
+        lidar.attach_rigid(&lhd.chassis, Hit::Chassis);
         Ok(Self {
             config,
             scenario,
@@ -168,11 +170,6 @@ impl Simulation {
                 mesh: &self.lhd.boom,
                 pose: poses.boom,
                 hit: Hit::Boom,
-            },
-            Target {
-                mesh: &self.lhd.chassis,
-                pose: poses.base,
-                hit: Hit::Chassis,
             },
             Target {
                 mesh: &self.truck.mesh,
