@@ -230,7 +230,7 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
         ((c[0] as u64 + 1) << (by + bz)) | ((c[1] as u64 + 1) << bz) | (c[2] as u64 + 1)
     };
     let delta = |dx: i64, dy: i64, dz: i64| -> u64 { ((dx << (by + bz)) + (dy << bz) + dz) as u64 };
-    let keys_in: Vec<u64> = grid.rel.iter().map(|c| key_of(*c)).collect();
+    let keys_in: Vec<u64> = (0..n).map(|i| key_of(grid.rel(i))).collect();
     // Points sorted by cell (stable radix sort: within a cell, input order).
     let order = keys::radix_order(&keys_in, total_bits);
     let sp: Vec<Point> = order.iter().map(|&i| points[i as usize]).collect();
@@ -368,7 +368,6 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
     }
     // Peak working set, counted generously (everything as if alive at once).
     let work_bytes = n * 24 // absolute cells inside keys::cells
-        + grid.rel.capacity() * 12
         + n * 8 // dense keys
         + n * 32 // radix sort buffers
         + order.capacity() * 4

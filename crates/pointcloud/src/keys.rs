@@ -9,14 +9,43 @@ pub(crate) const AXIS_BITS: u32 = 21;
 pub(crate) const AXIS_CELLS: i64 = 1 << AXIS_BITS;
 
 /// `floor(p / cell)` per axis, or `None` when it is not a finite number that fits an `i64`
-/// with room to spare (far points with tiny cells).
+/// with room to spare (far points with tiny cells). `inv` is `1 / cell`: the quotient is taken by
+/// multiplication and recomputed by division only when it lies within rounding distance of an
+/// integer, so the result is exactly `floor(p / cell)` of the division.
 #[inline]
-pub(crate) fn cell_of(p: &Point, cell: f64) -> Option<[i64; 3]> {
+pub(crate) fn cell_of(p: &Point, cell: f64, inv: f64) -> Option<[i64; 3]> {
     let mut out = [0i64; 3];
     for k in 0..3 {
-        out[k] = floor_i64(p[k] as f64 / cell)?;
+        let x = p[k] as f64;
+        let q = x * inv;
+        let f = q.floor_fast();
+        // |q - x / cell| is a few ulps of q; only a quotient that close to an integer can floor
+        // differently.
+        let tol = 1e-9 * q.abs().max(1.0);
+        out[k] = if q - f < tol || f + 1.0 - q < tol {
+            floor_i64(x / cell)?
+        } else {
+            floor_i64(q)?
+        };
     }
     Some(out)
+}
+
+/// `floor` without the libm call (inputs beyond `i64` come back unchanged, and are then rejected
+/// by [`floor_i64`]).
+trait FloorFast {
+    fn floor_fast(self) -> f64;
+}
+
+impl FloorFast for f64 {
+    #[inline]
+    fn floor_fast(self) -> f64 {
+        if self.is_nan() || self.abs() >= 4.6e18 {
+            return self;
+        }
+        let t = self as i64 as f64;
+        if t > self { t - 1.0 } else { t }
+    }
 }
 
 /// `floor(x)` as an `i64`, or `None` for NaN or beyond +-4.6e18 (room for neighbour offsets and
@@ -31,11 +60,11 @@ pub(crate) fn floor_i64(x: f64) -> Option<i64> {
     Some(if (t as f64) > x { t - 1 } else { t })
 }
 
-/// The cells of a cloud, relative to their minimum, ready to pack.
+/// The cells of a cloud and their extent.
 #[derive(Debug)]
 pub(crate) struct Cells {
-    /// Cell of every point, relative to `min`.
-    pub rel: Vec<[u32; 3]>,
+    /// Absolute cell of every point (`floor(p / cell)`).
+    pub abs: Vec<[i64; 3]>,
     /// Minimum absolute cell index per axis.
     pub min: [i64; 3],
     /// Number of cells spanned per axis (`max - min + 1`), each `<= AXIS_CELLS`.
@@ -53,11 +82,12 @@ pub(crate) enum CellsError {
 
 /// Cell of every point, with overflow and extent checks.
 pub(crate) fn cells(points: &[Point], cell: f64) -> Result<Cells, CellsError> {
+    let inv = 1.0 / cell;
     let mut abs = Vec::with_capacity(points.len());
     let mut min = [i64::MAX; 3];
     let mut max = [i64::MIN; 3];
     for (index, p) in points.iter().enumerate() {
-        let c = cell_of(p, cell).ok_or(CellsError::NotRepresentable { index })?;
+        let c = cell_of(p, cell, inv).ok_or(CellsError::NotRepresentable { index })?;
         for k in 0..3 {
             min[k] = min[k].min(c[k]);
             max[k] = max[k].max(c[k]);
@@ -66,7 +96,7 @@ pub(crate) fn cells(points: &[Point], cell: f64) -> Result<Cells, CellsError> {
     }
     if points.is_empty() {
         return Ok(Cells {
-            rel: Vec::new(),
+            abs,
             min: [0; 3],
             extent: [0; 3],
         });
@@ -79,17 +109,7 @@ pub(crate) fn cells(points: &[Point], cell: f64) -> Result<Cells, CellsError> {
         }
         extent[k] = cells as i64;
     }
-    let rel = abs
-        .iter()
-        .map(|c| {
-            [
-                (c[0] - min[0]) as u32,
-                (c[1] - min[1]) as u32,
-                (c[2] - min[2]) as u32,
-            ]
-        })
-        .collect();
-    Ok(Cells { rel, min, extent })
+    Ok(Cells { abs, min, extent })
 }
 
 /// Bits needed to hold values `0..extent`.
@@ -98,7 +118,18 @@ fn bits_for(extent: i64) -> u32 {
 }
 
 impl Cells {
-    /// A dense key for a relative cell: as few bits as the extents need, same order as [`pack`].
+    /// The cell of point `i` relative to the minimum (each `< 2^21`).
+    #[inline]
+    pub fn rel(&self, i: usize) -> [u32; 3] {
+        let a = self.abs[i];
+        [
+            (a[0] - self.min[0]) as u32,
+            (a[1] - self.min[1]) as u32,
+            (a[2] - self.min[2]) as u32,
+        ]
+    }
+
+    /// A dense key for a relative cell: as few bits as the extents need, x-major order.
     #[inline]
     pub fn dense_key(&self, c: [u32; 3]) -> u64 {
         let by = bits_for(self.extent[1]);
@@ -112,9 +143,11 @@ impl Cells {
     }
 }
 
-/// Stable LSD radix sort of `0..keys.len()` by `keys` (each `< 2^bits`), 11 bits per pass.
+/// Stable LSD radix sort of `0..keys.len()` by `keys` (each `< 2^bits`), as few passes of at
+/// most 12 bits as the key needs.
 pub(crate) fn radix_order(keys: &[u64], bits: u32) -> Vec<u32> {
-    const DIGIT: u32 = 11;
+    let passes = bits.div_ceil(12).max(1);
+    let digit = bits.div_ceil(passes).max(1);
     let n = keys.len();
     let mut cur: Vec<(u64, u32)> = keys
         .iter()
@@ -124,9 +157,9 @@ pub(crate) fn radix_order(keys: &[u64], bits: u32) -> Vec<u32> {
     let mut tmp = vec![(0u64, 0u32); n];
     let mut shift = 0;
     while shift < bits {
-        let mut count = vec![0usize; 1 << DIGIT];
+        let mut count = vec![0usize; 1 << digit];
         for &(k, _) in &cur {
-            count[((k >> shift) as usize) & ((1 << DIGIT) - 1)] += 1;
+            count[((k >> shift) as usize) & ((1 << digit) - 1)] += 1;
         }
         let mut sum = 0;
         for c in count.iter_mut() {
@@ -135,12 +168,12 @@ pub(crate) fn radix_order(keys: &[u64], bits: u32) -> Vec<u32> {
             sum += v;
         }
         for &e in &cur {
-            let d = ((e.0 >> shift) as usize) & ((1 << DIGIT) - 1);
+            let d = ((e.0 >> shift) as usize) & ((1 << digit) - 1);
             tmp[count[d]] = e;
             count[d] += 1;
         }
         std::mem::swap(&mut cur, &mut tmp);
-        shift += DIGIT;
+        shift += digit;
     }
     cur.into_iter().map(|(_, i)| i).collect()
 }
@@ -192,6 +225,6 @@ mod tests {
         let c = cells(&[[-0.05, 0.0, 0.25], [0.15, 0.0, 0.0]], 0.1).unwrap();
         assert_eq!(c.min, [-1, 0, 0]);
         assert_eq!(c.extent, [3, 1, 3]);
-        assert_eq!(c.rel, vec![[0, 0, 2], [2, 0, 0]]);
+        assert_eq!((c.rel(0), c.rel(1)), ([0, 0, 2], [2, 0, 0]));
     }
 }

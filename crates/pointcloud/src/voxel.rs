@@ -134,7 +134,9 @@ pub fn voxel_grid(points: &[Point], leaf: f64) -> Result<VoxelGrid, VoxelError> 
     // Sort points by voxel (stable radix sort on dense keys), then one linear pass: voxels come
     // out in index order and each voxel's points in input order (so the mean is summed in input
     // order, as the reference does).
-    let keys: Vec<u64> = cells.rel.iter().map(|c| cells.dense_key(*c)).collect();
+    let keys: Vec<u64> = (0..points.len())
+        .map(|i| cells.dense_key(cells.rel(i)))
+        .collect();
     let order = keys::radix_order(&keys, cells.dense_bits());
     let mut grid = VoxelGrid {
         leaf,
@@ -164,12 +166,7 @@ pub fn voxel_grid(points: &[Point], leaf: f64) -> Result<VoxelGrid, VoxelError> 
             (sum[2] / nf) as f32,
         ]);
         grid.counts.push((e - s) as u32);
-        let c = cells.rel[order[s] as usize];
-        grid.indices.push([
-            cells.min[0] + c[0] as i64,
-            cells.min[1] + c[1] as i64,
-            cells.min[2] + c[2] as i64,
-        ]);
+        grid.indices.push(cells.abs[order[s] as usize]);
         s = e;
     }
     Ok(grid)
