@@ -264,11 +264,20 @@ fn execute(
         .progress_chars("=> "),
     );
     pb.set_prefix(what.to_string());
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let step = (jobs.len() / 20).max(1);
     let out: Vec<Result<RunOut>> = jobs
         .par_iter()
         .map(|(spec, extra)| {
             let r = engine::run(spec, &ctx.src, extra, variants, &ctx.cfg, work);
             pb.inc(1);
+            if pb.is_hidden() {
+                // No terminal: a plain progress line every 5 %.
+                let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                if k % step == 0 || k == jobs.len() {
+                    eprintln!("{what}: {k}/{} runs", jobs.len());
+                }
+            }
             pb.set_message(spec.name.clone());
             r
         })
@@ -291,7 +300,13 @@ fn cmd_run(ctx: &Ctx, a: &RunArgs) -> Result<ExitCode> {
         tooth: true,
     };
     let runs = execute(ctx, &jobs, &variants, work, "evaluating")?;
-    let rep = report::Report::new(&ctx.cfg, &variants, &runs, t0.elapsed().as_secs_f64());
+    let rep = report::Report::new(
+        &ctx.cfg,
+        &ctx.src,
+        &variants,
+        &runs,
+        t0.elapsed().as_secs_f64(),
+    );
     emit(&a.out, &rep.to_json()?, || rep.print_table())?;
     if let Some(dir) = &a.out.plots {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;

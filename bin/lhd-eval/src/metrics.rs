@@ -82,6 +82,8 @@ pub struct DetectorStats {
     pub worst_missed_truth: Option<f64>,
     /// Up to 10 missed frames: (run, time s, true clearance m, verdict, reported clearance m).
     pub missed_examples: Vec<(String, f64, f64, String, f64)>,
+    /// Up to 10 false alarms: (run, time s, true clearance m, reported clearance m).
+    pub false_alarm_examples: Vec<(String, f64, f64, f64)>,
     /// Every alarm latency, s (for merging).
     #[serde(skip)]
     pub latencies: Vec<f64>,
@@ -154,6 +156,9 @@ pub fn score(run: &str, recs: &[FrameRec], collision: f64, error_below: f64) -> 
             clear_truth += 1;
             if r.state == State::Collision {
                 s.false_alarms += 1;
+                if s.false_alarm_examples.len() < 10 {
+                    s.false_alarm_examples.push((run.to_string(), r.t, r.truth, r.clearance));
+                }
             }
             if let Some((_, caught)) = episode.take() {
                 s.alarm_episodes += 1;
@@ -260,6 +265,11 @@ pub fn merge(parts: &[&DetectorStats]) -> DetectorStats {
         for e in &p.missed_examples {
             if s.missed_examples.len() < 10 {
                 s.missed_examples.push(e.clone());
+            }
+        }
+        for e in &p.false_alarm_examples {
+            if s.false_alarm_examples.len() < 10 {
+                s.false_alarm_examples.push(e.clone());
             }
         }
     }

@@ -70,7 +70,13 @@ pub fn clearance_over_time(
             continue;
         };
         let thr = first.thresholds.collision;
-        let cap = 2.0_f64;
+        // The y range: everything drawn, capped at 3 m (far values carry no information here).
+        let top = series
+            .iter()
+            .flat_map(|s| s.recs.iter().flat_map(|r| [r.truth, r.clearance]))
+            .filter(|v| v.is_finite())
+            .fold(0.0_f64, f64::max);
+        let cap = (top * 1.1).clamp(0.5, 3.0);
         let clamp = |v: f64| v.clamp(-0.3, cap);
         let ymin = series
             .iter()
@@ -89,7 +95,7 @@ pub fn clearance_over_time(
         let mut chart = ChartBuilder::on(area)
             .caption(
                 format!(
-                    "{} detector (values above {cap} m drawn at {cap} m)",
+                    "{} detector (dots: COLLISION, crosses: FAULT; values above {cap:.1} m drawn at {cap:.1} m)",
                     det.name()
                 ),
                 (FAMILY, 20),

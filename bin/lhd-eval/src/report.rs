@@ -48,10 +48,24 @@ pub struct VariantInfo {
 pub struct Report {
     pub tool: &'static str,
     pub definitions: &'static str,
+    /// The configuration files judged (or "built-in defaults" when a file was missing).
+    pub sources: BTreeMap<&'static str, String>,
     pub wall_s: f64,
     pub variants: Vec<VariantInfo>,
+    /// Runs of named scenario files, in full.
     pub runs: Vec<RunRow>,
+    /// Monte Carlo runs, one compact line each: name, seed, and per variant/detector
+    /// (truth-alarm frames, missed, false alarms, faults, smallest true clearance).
+    pub monte_carlo_runs: Vec<CompactRun>,
     pub groups: Vec<GroupRow>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct CompactRun {
+    pub name: String,
+    pub seed: u64,
+    /// `variant/detector` -> [truth_alarm_frames, missed, false_alarms, faults, min_truth m].
+    pub detectors: BTreeMap<String, (usize, usize, usize, usize, f64)>,
 }
 
 pub const DEFINITIONS: &str = "truth alarm: true clearance < collision threshold; flagged: truth alarm and COLLISION; \
@@ -105,7 +119,13 @@ fn merge_rows(rows: &[&DetRow]) -> Vec<DetRow> {
 }
 
 impl Report {
-    pub fn new(cfg: &EvalConfig, variants: &[Variant], runs: &[RunOut], wall_s: f64) -> Report {
+    pub fn new(
+        cfg: &EvalConfig,
+        src: &crate::config::Sources,
+        variants: &[Variant],
+        runs: &[RunOut],
+        wall_s: f64,
+    ) -> Report {
         let rows: Vec<RunRow> = runs
             .iter()
             .map(|r| RunRow {
@@ -142,9 +162,22 @@ impl Report {
                 detectors: merge_rows(&det),
             });
         }
+        let name = |f: &Option<(std::path::PathBuf, String)>| {
+            f.as_ref()
+                .map_or("built-in defaults (file missing)".to_string(), |(p, _)| {
+                    p.display().to_string()
+                })
+        };
+        let sources = BTreeMap::from([
+            ("sim", src.sim.0.display().to_string()),
+            ("machine", src.machine.0.display().to_string()),
+            ("tunnel_detector", name(&src.tunnel)),
+            ("truck_detector", name(&src.truck)),
+        ]);
         Report {
             tool: "lhd-eval",
             definitions: DEFINITIONS,
+            sources,
             wall_s,
             variants: variants
                 .iter()
@@ -160,7 +193,32 @@ impl Report {
                     .collect(),
                 })
                 .collect(),
-            runs: rows,
+            monte_carlo_runs: rows
+                .iter()
+                .filter(|r| r.group != "scenario")
+                .map(|r| CompactRun {
+                    name: r.name.clone(),
+                    seed: r.seed,
+                    detectors: r
+                        .detectors
+                        .iter()
+                        .map(|d| {
+                            let s = &d.stats;
+                            (
+                                format!("{}/{}", d.variant, d.detector.name()),
+                                (
+                                    s.truth_alarm_frames,
+                                    s.missed,
+                                    s.false_alarms,
+                                    s.faults,
+                                    s.min_truth.unwrap_or(f64::NAN),
+                                ),
+                            )
+                        })
+                        .collect(),
+                })
+                .collect(),
+            runs: rows.into_iter().filter(|r| r.group == "scenario").collect(),
             groups,
         }
     }
@@ -183,7 +241,7 @@ impl Report {
 
     pub fn print_table(&self) {
         println!("{}", header());
-        for r in self.runs.iter().filter(|r| r.group == "scenario") {
+        for r in &self.runs {
             for d in &r.detectors {
                 println!("{}", line(&r.name, d));
             }
@@ -202,7 +260,7 @@ impl Report {
             "{:<26} {:>24} {:>24} {:>24}",
             "run", "all mean/min/max", "static", "moving"
         );
-        for r in self.runs.iter().filter(|r| r.group == "scenario") {
+        for r in &self.runs {
             println!("{}", tooth_line(&r.name, &r.tooth_tip));
         }
         for g in &self.groups {
@@ -230,7 +288,7 @@ impl Report {
         }
         println!(
             "\n{} runs in {:.1} s wall time. Definitions: {}",
-            self.runs.len(),
+            self.runs.len() + self.monte_carlo_runs.len(),
             self.wall_s,
             DEFINITIONS
         );
