@@ -136,11 +136,6 @@ impl Cells {
         let bz = bits_for(self.extent[2]);
         ((c[0] as u64) << (by + bz)) | ((c[1] as u64) << bz) | c[2] as u64
     }
-
-    /// Total bits of [`Cells::dense_key`].
-    pub fn dense_bits(&self) -> u32 {
-        self.extent.iter().map(|&e| bits_for(e)).sum()
-    }
 }
 
 /// Stable LSD radix sort of `0..keys.len()` by `keys` (each `< 2^bits`), as few passes of at
@@ -178,6 +173,81 @@ pub(crate) fn radix_order(keys: &[u64], bits: u32) -> Vec<u32> {
     cur.into_iter().map(|(_, i)| i).collect()
 }
 
+const EMPTY: u64 = u64::MAX;
+
+/// Open-addressing hash map from packed keys to dense ids `0..len`, in insertion order.
+#[derive(Debug)]
+pub(crate) struct KeyMap {
+    keys: Vec<u64>,
+    ids: Vec<u32>,
+    mask: usize,
+    shift: u32,
+    len: usize,
+}
+
+impl KeyMap {
+    /// A map that holds `expected` keys without growing.
+    pub fn with_capacity(expected: usize) -> Self {
+        let cap = (expected.max(8) * 2).next_power_of_two();
+        KeyMap {
+            keys: vec![EMPTY; cap],
+            ids: vec![0; cap],
+            mask: cap - 1,
+            shift: 64 - cap.trailing_zeros(),
+            len: 0,
+        }
+    }
+
+    #[inline]
+    fn slot(&self, key: u64) -> usize {
+        // Fibonacci hashing: the top bits of the product depend on every bit of the key.
+        (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize
+    }
+
+    /// The id of `key`, inserting it with the next id when new. Returns `(id, inserted)`.
+    #[inline]
+    pub fn get_or_insert(&mut self, key: u64) -> (u32, bool) {
+        if 2 * (self.len + 1) > self.keys.len() {
+            self.grow();
+        }
+        let mut s = self.slot(key);
+        loop {
+            let k = self.keys[s];
+            if k == key {
+                return (self.ids[s], false);
+            }
+            if k == EMPTY {
+                self.keys[s] = key;
+                let id = self.len as u32;
+                self.ids[s] = id;
+                self.len += 1;
+                return (id, true);
+            }
+            s = (s + 1) & self.mask;
+        }
+    }
+
+    fn grow(&mut self) {
+        let old_keys = std::mem::take(&mut self.keys);
+        let old_ids = std::mem::take(&mut self.ids);
+        let cap = old_keys.len() * 2;
+        self.keys = vec![EMPTY; cap];
+        self.ids = vec![0; cap];
+        self.mask = cap - 1;
+        self.shift = 64 - cap.trailing_zeros();
+        for (k, id) in old_keys.into_iter().zip(old_ids) {
+            if k != EMPTY {
+                let mut s = self.slot(k);
+                while self.keys[s] != EMPTY {
+                    s = (s + 1) & self.mask;
+                }
+                self.keys[s] = k;
+                self.ids[s] = id;
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -202,6 +272,17 @@ mod tests {
         assert_eq!(floor_i64(f64::NAN), None);
         assert_eq!(floor_i64(5e18), None);
         assert_eq!(floor_i64(f64::NEG_INFINITY), None);
+    }
+
+    #[test]
+    fn map_assigns_dense_ids_and_grows() {
+        let mut m = KeyMap::with_capacity(1);
+        for k in 0..1000u64 {
+            assert_eq!(m.get_or_insert(k << 42), (k as u32, true));
+        }
+        for k in 0..1000u64 {
+            assert_eq!(m.get_or_insert(k << 42), (k as u32, false));
+        }
     }
 
     #[test]

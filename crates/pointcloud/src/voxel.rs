@@ -6,7 +6,7 @@
 //! is a deterministic function of the input set and order.
 
 use crate::Point;
-use crate::keys::{self, CellsError};
+use crate::keys::{self, CellsError, KeyMap};
 
 /// Why a cloud could not be downsampled.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -131,43 +131,65 @@ pub fn voxel_grid(points: &[Point], leaf: f64) -> Result<VoxelGrid, VoxelError> 
         }
     })?;
 
-    // Sort points by voxel (stable radix sort on dense keys), then one linear pass: voxels come
-    // out in index order and each voxel's points in input order (so the mean is summed in input
-    // order, as the reference does).
-    let keys: Vec<u64> = (0..points.len())
-        .map(|i| cells.dense_key(cells.rel(i)))
+    // Accumulate per voxel in first-seen order, in one sequential pass over the points (a hash
+    // map from dense keys; consecutive LiDAR returns mostly share a voxel, so the last key is
+    // cached). Then sort the voxels (not the points) by key and renumber. Sorting the points
+    // instead (radix) was slower: the gather in sorted order misses the cache.
+    let mut map = KeyMap::with_capacity(points.len() / 8 + 16);
+    let mut sums: Vec<[f64; 3]> = Vec::new();
+    let mut counts: Vec<u32> = Vec::new();
+    let mut first: Vec<u32> = Vec::new();
+    let mut voxel_of_point = Vec::with_capacity(points.len());
+    let mut last: Option<(u64, u32)> = None;
+    for (i, p) in points.iter().enumerate() {
+        let key = cells.dense_key(cells.rel(i));
+        let id = match last {
+            Some((k, id)) if k == key => id,
+            _ => {
+                let (id, new) = map.get_or_insert(key);
+                if new {
+                    sums.push([0.0; 3]);
+                    counts.push(0);
+                    first.push(i as u32);
+                }
+                last = Some((key, id));
+                id
+            }
+        };
+        let s = &mut sums[id as usize];
+        s[0] += p[0] as f64;
+        s[1] += p[1] as f64;
+        s[2] += p[2] as f64;
+        counts[id as usize] += 1;
+        voxel_of_point.push(id);
+    }
+    let mut order: Vec<(u64, u32)> = first
+        .iter()
+        .enumerate()
+        .map(|(id, &i)| (cells.dense_key(cells.rel(i as usize)), id as u32))
         .collect();
-    let order = keys::radix_order(&keys, cells.dense_bits());
+    order.sort_unstable();
+    let mut rank = vec![0u32; order.len()];
+    for (r, &(_, id)) in order.iter().enumerate() {
+        rank[id as usize] = r as u32;
+    }
     let mut grid = VoxelGrid {
         leaf,
-        centroids: Vec::new(),
-        indices: Vec::new(),
-        counts: Vec::new(),
-        voxel_of_point: vec![0; points.len()],
+        centroids: Vec::with_capacity(order.len()),
+        indices: Vec::with_capacity(order.len()),
+        counts: Vec::with_capacity(order.len()),
+        voxel_of_point,
     };
-    let mut s = 0;
-    while s < order.len() {
-        let key = keys[order[s] as usize];
-        let mut e = s;
-        let mut sum = [0f64; 3];
-        while e < order.len() && keys[order[e] as usize] == key {
-            let i = order[e] as usize;
-            let p = points[i];
-            sum[0] += p[0] as f64;
-            sum[1] += p[1] as f64;
-            sum[2] += p[2] as f64;
-            grid.voxel_of_point[i] = grid.centroids.len() as u32;
-            e += 1;
-        }
-        let nf = (e - s) as f64;
-        grid.centroids.push([
-            (sum[0] / nf) as f32,
-            (sum[1] / nf) as f32,
-            (sum[2] / nf) as f32,
-        ]);
-        grid.counts.push((e - s) as u32);
-        grid.indices.push(cells.abs[order[s] as usize]);
-        s = e;
+    for &(_, id) in &order {
+        let (s, n) = (sums[id as usize], counts[id as usize]);
+        let nf = n as f64;
+        grid.centroids
+            .push([(s[0] / nf) as f32, (s[1] / nf) as f32, (s[2] / nf) as f32]);
+        grid.counts.push(n);
+        grid.indices.push(cells.abs[first[id as usize] as usize]);
+    }
+    for v in &mut grid.voxel_of_point {
+        *v = rank[*v as usize];
     }
     Ok(grid)
 }
