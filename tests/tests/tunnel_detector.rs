@@ -256,3 +256,134 @@ fn offline_log_gives_json_lines_and_ply_dumps() {
     assert!(ply.contains("property int label") && ply.contains("property uchar role"));
     assert!(stderr(&out).contains("3 frames judged"), "{}", stderr(&out));
 }
+
+/// Kinematic mode over multicast: a simulated frame (`wall_left` at t = 0, truth 0.228 m) with
+/// the matching inclinometer samples gives WARNING; the same frame with no angles, or with
+/// angles whose sensors report failure, gives FAULT with the reason.
+#[test]
+fn kinematic_mode_uses_the_angles_and_faults_without_them() {
+    use lhd_msgs::Inclination;
+    use lhd_sim::{Scenario, ScenarioFile, SimConfig, Simulation};
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config");
+    let read = |name: &str| std::fs::read_to_string(dir.join(name)).unwrap();
+    let cfg: SimConfig = toml::from_str(&read("sim.toml")).unwrap();
+    let file: ScenarioFile = toml::from_str(&read("scenarios/wall_left.toml")).unwrap();
+    let sc = Scenario::new(file, cfg.scene.truck_pose).unwrap();
+    let sim = Simulation::new(cfg, sc, 7).unwrap();
+    let frame = sim.lidar_frame(0.0);
+    let s = sim.inclinations(0.0);
+    let truth = sim.truth(0.0).tunnel.distance;
+    let cloud_at = |utime: i64, seq: i64| PointCloud {
+        utime,
+        seq,
+        frame: "lidar".into(),
+        num_points: frame.points.len() as i32,
+        x: frame.points.iter().map(|p| p[0]).collect(),
+        y: frame.points.iter().map(|p| p[1]).collect(),
+        z: frame.points.iter().map(|p| p[2]).collect(),
+        ..PointCloud::default()
+    };
+    let angle_at = |utime: i64, seq: i64, status: i8| Inclination {
+        utime,
+        seq,
+        boom_inclination: s.boom,
+        bucket_inclination: s.bucket,
+        chassis_pitch: s.pitch,
+        chassis_roll: s.roll,
+        boom_status: status,
+        bucket_status: Inclination::STATUS_OK,
+        chassis_status: Inclination::STATUS_OK,
+    };
+
+    let url = lcm::udpm::test_url();
+    let status = Collector::start(&url, "TUNNEL_COLLISION");
+    let hb = Collector::start(&url, "HEARTBEAT_TUNNEL_DETECTOR");
+    let mut p = Proc::spawn(
+        Command::new(lhd_system_tests::bin("tunnel-detector"))
+            .arg("--lcm-url")
+            .arg(&url)
+            .args(["--set", "tunnel.mode=kinematic"]),
+        "tunnel-detector",
+    );
+    let t = Instant::now();
+    while hb.count() == 0 {
+        assert!(p.running(), "exited: {}", p.stderr_so_far());
+        assert!(t.elapsed() < Duration::from_secs(20), "no heartbeat");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let lcm = Lcm::new(Some(&url)).unwrap();
+    let wait_for = |utime: i64| -> CollisionStatus {
+        let t = Instant::now();
+        loop {
+            if let Some((s, _)) = statuses(&status)
+                .into_iter()
+                .find(|(s, _)| s.source_utime == utime)
+            {
+                return s;
+            }
+            assert!(
+                t.elapsed() < Duration::from_secs(10),
+                "no status for frame {utime}"
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    };
+
+    // 1. No angles yet: FAULT.
+    let t1 = now_utime();
+    lcm.publish_msg("LIDAR_POINTS", &cloud_at(t1, 1)).unwrap();
+    let s1 = wait_for(t1);
+    assert_eq!(s1.state, CollisionStatus::FAULT);
+    assert!(
+        s1.fault_reason.contains("no inclination samples"),
+        "{}",
+        s1.fault_reason
+    );
+
+    // 2. Samples around the frame time: the verdict of the truth (WARNING at 0.228 m).
+    let t2 = now_utime();
+    for k in 0..4 {
+        lcm.publish_msg(
+            "LHD_ANGLES",
+            &angle_at(t2 - 60_000 + k * 20_000, k, Inclination::STATUS_OK),
+        )
+        .unwrap();
+    }
+    std::thread::sleep(Duration::from_millis(50));
+    lcm.publish_msg("LIDAR_POINTS", &cloud_at(t2, 2)).unwrap();
+    let s2 = wait_for(t2);
+    assert_eq!(s2.state, CollisionStatus::WARNING, "{s2:?}");
+    assert!(
+        (s2.clearance - truth).abs() < 0.04,
+        "clearance {} truth {truth}",
+        s2.clearance
+    );
+    assert!(
+        s2.tooth_tip.iter().all(|v| v.is_finite()),
+        "{:?}",
+        s2.tooth_tip
+    );
+
+    // 3. The boom sensor reports failure: FAULT.
+    let t3 = now_utime();
+    for k in 0..4 {
+        lcm.publish_msg(
+            "LHD_ANGLES",
+            &angle_at(t3 - 60_000 + k * 20_000, 10 + k, Inclination::STATUS_FAILED),
+        )
+        .unwrap();
+    }
+    std::thread::sleep(Duration::from_millis(50));
+    lcm.publish_msg("LIDAR_POINTS", &cloud_at(t3, 3)).unwrap();
+    let s3 = wait_for(t3);
+    assert_eq!(s3.state, CollisionStatus::FAULT);
+    assert!(s3.fault_reason.contains("status"), "{}", s3.fault_reason);
+
+    // 4. Angles too old for the next frame: FAULT (stale).
+    std::thread::sleep(Duration::from_millis(200));
+    let t4 = now_utime();
+    lcm.publish_msg("LIDAR_POINTS", &cloud_at(t4, 4)).unwrap();
+    let s4 = wait_for(t4);
+    assert_eq!(s4.state, CollisionStatus::FAULT);
+    assert!(s4.fault_reason.contains("stale"), "{}", s4.fault_reason);
+}
