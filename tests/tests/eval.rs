@@ -88,16 +88,13 @@ fn strike_is_caught_and_clear_pass_raises_nothing() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("strike.toml"), STRIKE).unwrap();
     std::fs::write(dir.path().join("clear.toml"), CLEAR).unwrap();
-    // Clean air: dust next to the bucket is a known source of false alarms of the kinematic
-    // segmentation (measured by the suite); this test checks the accounting, not the dust.
+    // The shipped world, dust included.
     let rep = eval(
         dir.path(),
         &[
             "--json",
             "--out",
             "report.json",
-            "--sim-set",
-            "lidar.dust_density=0.0",
             "strike.toml",
             "clear.toml",
         ],

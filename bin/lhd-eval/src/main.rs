@@ -274,7 +274,7 @@ fn execute(
             if pb.is_hidden() {
                 // No terminal: a plain progress line every 5 %.
                 let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                if k % step == 0 || k == jobs.len() {
+                if k.is_multiple_of(step) || k == jobs.len() {
                     eprintln!("{what}: {k}/{} runs", jobs.len());
                 }
             }

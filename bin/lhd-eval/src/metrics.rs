@@ -157,7 +157,8 @@ pub fn score(run: &str, recs: &[FrameRec], collision: f64, error_below: f64) -> 
             if r.state == State::Collision {
                 s.false_alarms += 1;
                 if s.false_alarm_examples.len() < 10 {
-                    s.false_alarm_examples.push((run.to_string(), r.t, r.truth, r.clearance));
+                    s.false_alarm_examples
+                        .push((run.to_string(), r.t, r.truth, r.clearance));
                 }
             }
             if let Some((_, caught)) = episode.take() {
