@@ -63,6 +63,9 @@ struct ExplainArgs {
     /// Scenario time, s.
     #[arg(long)]
     t: f64,
+    /// Which run of a Monte Carlo or suite file (default: the first).
+    #[arg(long)]
+    run: Option<String>,
     /// The scenario file.
     scenario: PathBuf,
 }
@@ -183,7 +186,13 @@ fn real_main(cli: Cli) -> Result<ExitCode> {
         Some(Command::ToothTip(a)) => cmd_tooth(&ctx, &a),
         Some(Command::Explain(a)) => {
             let specs = suite::load_any(&a.scenario, ctx.cfg.run.seed)?;
-            let spec = specs.first().context("no run in the file")?;
+            let spec = match &a.run {
+                Some(n) => specs
+                    .iter()
+                    .find(|s| &s.name == n)
+                    .with_context(|| format!("no run {n}"))?,
+                None => specs.first().context("no run in the file")?,
+            };
             engine::explain(spec, &ctx.src, &build_variants(&ctx)?, &ctx.cfg, a.t)?;
             Ok(ExitCode::SUCCESS)
         }
