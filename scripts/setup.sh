@@ -8,9 +8,10 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 # Debian packages: LCM (library, lcm-gen, lcm-logger/logplayer, lcm.jar, docs), glib (lcm.pc needs
-# it), libclang for bindgen, jchart2d for lcm-spy, Xvfb + imagemagick for the lcm-spy screenshot test.
+# it), libclang for bindgen, jchart2d for lcm-spy, Xvfb + imagemagick for the lcm-spy screenshot test,
+# the DejaVu font for lhd-eval's plots.
 PACKAGES=(liblcm-dev liblcm-bin liblcm-java liblcm-doc libglib2.0-dev libclang-dev
-          libjchart2d-java pkg-config xvfb imagemagick)
+          libjchart2d-java pkg-config xvfb imagemagick fonts-dejavu-core)
 
 missing=()
 for p in "${PACKAGES[@]}"; do
