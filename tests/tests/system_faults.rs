@@ -125,6 +125,22 @@ fn first_fault_after(
     None
 }
 
+/// Asserts a FAULT with a reason arrives within `bound` of `since` (plus 400 ms of scheduling slack
+/// on a loaded two-core machine), and prints the delay measured.
+fn fault_within(c: &Collector, since: Instant, bound: Duration, what: &str) {
+    let (fault, delay) = first_fault_after(c, since, Duration::from_secs(5))
+        .unwrap_or_else(|| panic!("{what}: no FAULT within 5 s"));
+    eprintln!("{what}: FAULT {delay:?} later: {}", fault.fault_reason);
+    assert!(
+        delay <= bound + Duration::from_millis(400),
+        "{what}: FAULT came {delay:?} later"
+    );
+    assert!(
+        !fault.fault_reason.is_empty(),
+        "{what}: FAULT without a reason"
+    );
+}
+
 /// SIGKILL and wait (what dropping a `Proc` does): no chance to say goodbye.
 fn kill(p: Proc) {
     drop(p);
@@ -158,19 +174,13 @@ fn killed_publishers_give_fault_within_three_periods_and_recovery() {
     // The LiDAR dies: the tunnel detector has no frame for three periods (0.3 s) -> FAULT.
     kill(lidar);
     let killed = Instant::now();
-    let (fault, delay) = first_fault_after(&tunnel, killed, Duration::from_secs(5))
-        .expect("tunnel FAULT after the LiDAR died");
-    eprintln!(
-        "tunnel FAULT {:?} after the LiDAR was killed: {}",
-        delay, fault.fault_reason
+    // Three periods after the last frame (which came at most one period before the kill).
+    fault_within(
+        &tunnel,
+        killed,
+        Duration::from_millis(300),
+        "tunnel, LiDAR killed",
     );
-    // Three periods after the last frame (which came at most one period before the kill), plus
-    // scheduling slack on a loaded two-core machine.
-    assert!(
-        delay <= Duration::from_millis(300 + 400),
-        "FAULT came {delay:?} after the kill"
-    );
-    assert!(!fault.fault_reason.is_empty());
     // It keeps saying FAULT while the LiDAR is away (never a stale CLEAR).
     std::thread::sleep(Duration::from_millis(800));
     let late: Vec<_> = statuses_since(&tunnel, killed + Duration::from_millis(700));
@@ -198,15 +208,11 @@ fn killed_publishers_give_fault_within_three_periods_and_recovery() {
     // kinematic tunnel detector both say FAULT.
     kill(angles);
     let killed = Instant::now();
-    let (fault, delay) = first_fault_after(&truck, killed, Duration::from_secs(5))
-        .expect("truck FAULT after the angles died");
-    eprintln!(
-        "truck FAULT {:?} after the angles were killed: {}",
-        delay, fault.fault_reason
-    );
-    assert!(
-        delay <= Duration::from_millis(60 + 400),
-        "FAULT came {delay:?} after the kill"
+    fault_within(
+        &truck,
+        killed,
+        Duration::from_millis(60),
+        "truck, angles killed",
     );
     let (tfault, _) = first_fault_after(&tunnel, killed, Duration::from_secs(5))
         .expect("kinematic tunnel FAULT without angles");
