@@ -9,11 +9,11 @@ cd "$(dirname "$0")/.."
 
 bash scripts/setup.sh
 
+# Doc examples first (nextest does not run them), so the run ends with nextest's summary line.
+cargo test --workspace --doc --quiet
 if cargo nextest --version >/dev/null 2>&1; then
     # Retries once: system tests share two cores with each other; a retried pass is reported.
     cargo nextest run --workspace --no-fail-fast --retries 1
 else
     cargo test --workspace --no-fail-fast
 fi
-# Doc examples (nextest does not run them).
-cargo test --workspace --doc --quiet
