@@ -1,5 +1,11 @@
-//! The LiDAR: a grid of rays cast against the posed scene with parry's BVHs, in parallel, with
-//! range noise, dropouts and dust.
+//! The LiDAR: a grid of rays cast against the posed scene, in parallel, with range noise,
+//! dropouts and dust.
+//!
+//! A scan finds every ray's nearest hit triangle by triangle (module `grid`: each triangle in
+//! range is tested against the rays of its projected footprint), which is exact and about five
+//! times faster than one BVH walk per ray; [`cast_exact`](Lidar::cast_exact) and
+//! [`cast_ray_mesh`] are the per-ray casts on the meshes' parry BVHs, kept for single rays and as
+//! the reference the scans are tested against.
 //!
 //! Determinism: the rays of one scan are split into rows (one elevation each); every row draws
 //! from its own ChaCha8 generator seeded from (seed, scan key, row). The scan key is the scan's
@@ -16,6 +22,8 @@ use rayon::prelude::*;
 use crate::config::LidarConfig;
 use crate::lhd::attitude;
 use crate::noise::hash;
+
+mod grid;
 
 /// What a LiDAR return came from (the simulator's ground-truth label of each point).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -176,6 +184,8 @@ pub struct Lidar {
     n_az: usize,
     /// Range of every ray to the bodies rigid with the sensor, and their label.
     rigid: Option<(Vec<f64>, Hit)>,
+    /// The ray grid's projection, for whole-scan casts.
+    grid: grid::Grid,
 }
 
 impl Lidar {
@@ -208,12 +218,26 @@ impl Lidar {
             Translation3::new(p[0], p[1], p[2]),
             attitude(config.rpy[2], config.rpy[1], config.rpy[0]),
         );
+        let grid = grid::Grid::new(
+            n_az,
+            n_el,
+            (
+                (-config.azimuth_fov_deg / 2.0).to_radians(),
+                config.azimuth_resolution_deg.to_radians(),
+            ),
+            (
+                (-config.elevation_fov_deg / 2.0).to_radians(),
+                config.elevation_resolution_deg.to_radians(),
+            ),
+            &dirs,
+        );
         Self {
             config: config.clone(),
             mount,
             dirs,
             n_az,
             rigid: None,
+            grid,
         }
     }
 
@@ -320,6 +344,39 @@ impl Lidar {
             .collect()
     }
 
+    /// Exact nearest hit (range and label) of every ray of the scan, row-major, without noise:
+    /// the bodies rigid with the sensor, then `targets` in order (a later target replaces a hit
+    /// only when strictly nearer). Same result as [`cast_exact`](Self::cast_exact) ray by ray.
+    pub fn cast_scan(
+        &self,
+        lidar_in_world: &Isometry3<f64>,
+        targets: &[Target<'_>],
+    ) -> Vec<Option<(f64, Hit)>> {
+        let (best, label) = self.cast_buffers(lidar_in_world, targets);
+        best.into_iter()
+            .zip(label)
+            .map(|(r, h)| h.map(|h| (r, h)))
+            .collect()
+    }
+
+    fn cast_buffers(
+        &self,
+        lidar_in_world: &Isometry3<f64>,
+        targets: &[Target<'_>],
+    ) -> (Vec<f64>, Vec<Option<Hit>>) {
+        let max = self.config.max_range;
+        let (mut best, mut label) = match &self.rigid {
+            Some((r, h)) => r
+                .iter()
+                .map(|&r| if r < max { (r, Some(*h)) } else { (max, None) })
+                .unzip(),
+            None => (vec![max; self.dirs.len()], vec![None; self.dirs.len()]),
+        };
+        self.grid
+            .cast(lidar_in_world, targets, max, &mut best, &mut label);
+        (best, label)
+    }
+
     /// One scan of the targets from the LiDAR at `lidar_in_world` (`T_WL`), with the sensor's
     /// noise drawn from `(seed, key)`.
     pub fn scan(
@@ -331,28 +388,24 @@ impl Lidar {
         stamp: f64,
     ) -> Frame {
         let c = &self.config;
-        let prepared = Self::prepare(targets);
+        let (best, label) = self.cast_buffers(lidar_in_world, targets);
         let rows: Vec<(Vec<[f32; 3]>, Vec<Hit>, usize)> = self
             .dirs
             .par_chunks(self.n_az)
+            .zip(best.par_chunks(self.n_az))
+            .zip(label.par_chunks(self.n_az))
             .enumerate()
-            .map(|(row, dirs)| {
+            .map(|(row, ((dirs, best), label))| {
                 let mut rng = ChaCha8Rng::seed_from_u64(hash(&[seed, key as u64, row as u64]));
                 let mut pts = Vec::with_capacity(dirs.len());
                 let mut hits = Vec::with_capacity(dirs.len());
                 let mut none = 0;
-                for (col, d) in dirs.iter().enumerate() {
-                    let init = match &self.rigid {
-                        Some((r, h)) if r[row * self.n_az + col] < c.max_range => {
-                            (r[row * self.n_az + col], Some(*h))
-                        }
-                        _ => (c.max_range, None),
-                    };
+                for ((d, &r), &h) in dirs.iter().zip(best).zip(label) {
                     // Fixed number of draws per ray keeps rays independent of each other's outcome.
                     let u_drop: f64 = rng.random();
                     let u_dust: f64 = rng.random();
                     let n: f64 = StandardNormal.sample(&mut rng);
-                    let surface = self.cast_from(lidar_in_world, d, &prepared, init);
+                    let surface = h.map(|h| (r, h));
                     let reach = surface.map_or(c.max_range, |(r, _)| r);
                     let mut ret = surface;
                     if c.dust_density > 0.0 {

@@ -158,9 +158,30 @@ impl Simulation {
     pub fn lidar_frame_keyed(&self, t: f64, noise_key: i64) -> Frame {
         let w = self.scenario.state_at(t);
         let poses = self.lhd.poses(&w.machine);
+        self.lidar.scan(
+            &(poses.base * self.lidar.mount()),
+            &self.lidar_targets(&w),
+            self.seed,
+            noise_key,
+            t,
+        )
+    }
+
+    /// Noise-free nearest hit (range, label) of every ray of the scan at `t`, row-major: what
+    /// the surfaces alone return, before dust, dropouts, range noise and the range limits.
+    pub fn lidar_exact(&self, t: f64) -> Vec<Option<(f64, Hit)>> {
+        let w = self.scenario.state_at(t);
+        let poses = self.lhd.poses(&w.machine);
+        self.lidar
+            .cast_scan(&(poses.base * self.lidar.mount()), &self.lidar_targets(&w))
+    }
+
+    /// The moving and static meshes the rays are cast against (the chassis, rigid with the
+    /// sensor, is cast once at start-up).
+    fn lidar_targets(&self, w: &WorldState) -> [Target<'_>; 5] {
+        let poses = self.lhd.poses(&w.machine);
         let id = Isometry3::identity();
-        // Near, small bodies first: their hits shorten the search in the big tunnel BVH.
-        let targets = [
+        [
             Target {
                 mesh: &self.lhd.bucket,
                 pose: poses.bucket,
@@ -186,14 +207,7 @@ impl Simulation {
                 pose: id,
                 hit: Hit::Pile,
             },
-        ];
-        self.lidar.scan(
-            &(poses.base * self.lidar.mount()),
-            &targets,
-            self.seed,
-            noise_key,
-            t,
-        )
+        ]
     }
 
     /// Index of the inclinometer sample current at `t` (the latest at or before `t`).

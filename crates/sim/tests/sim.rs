@@ -176,6 +176,111 @@ fn ray_casts_against_a_cylinder_match_the_analytic_range() {
     }
 }
 
+/// Nearest hit of one world ray by parry's own `RayCast` on every mesh of the scene at `t`.
+fn parry_reference(
+    sim: &Simulation,
+    t: f64,
+    origin: &Point3<f64>,
+    dir: &Vector3<f64>,
+) -> Vec<(f64, Hit)> {
+    use parry3d_f64::query::{Ray, RayCast};
+    let p = sim.lhd_poses(t);
+    let id = Isometry3::identity();
+    let ray = Ray::new(*origin, *dir);
+    let max = sim.config().lidar.max_range;
+    let meshes = [
+        (&sim.lhd().chassis, p.base, Hit::Chassis),
+        (&sim.lhd().bucket, p.bucket, Hit::Bucket),
+        (&sim.lhd().boom, p.boom, Hit::Boom),
+        (&sim.truck().mesh, sim.truck_in_world(t), Hit::Truck),
+        (&sim.scene().tunnel, id, Hit::Tunnel),
+        (&sim.scene().pile, id, Hit::Pile),
+    ];
+    let mut hits: Vec<(f64, Hit)> = meshes
+        .iter()
+        .filter_map(|(m, pose, h)| m.cast_ray(pose, &ray, max, true).map(|r| (r, *h)))
+        .collect();
+    hits.sort_by(|a, b| a.0.total_cmp(&b.0));
+    hits
+}
+
+#[test]
+fn grid_caster_agrees_with_parry_on_random_rays() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2026);
+    // The default sensor, then tilted sensors with wide fields of view (several projection
+    // sectors, rays near the zenith, behind the sensor and through the machine).
+    let mut configs = vec![default_config()];
+    for (az, el, res) in [(360.0, 170.0, 1.0), (200.0, 90.0, 0.7), (45.0, 20.0, 0.1)] {
+        let mut c = default_config();
+        c.lidar.azimuth_fov_deg = az;
+        c.lidar.elevation_fov_deg = el;
+        c.lidar.azimuth_resolution_deg = res;
+        c.lidar.elevation_resolution_deg = res;
+        c.lidar.rpy = [
+            rng.random_range(-0.3..0.3),
+            rng.random_range(-0.4..0.4),
+            rng.random_range(-1.0..1.0),
+        ];
+        configs.push(c);
+    }
+    let (mut checked, mut hit) = (0, 0);
+    let mut labels = std::collections::HashSet::new();
+    for config in configs {
+        let max = config.lidar.max_range;
+        for name in ["truck_loading", "wall_left", "wall_strike"] {
+            let sim = Simulation::new(config.clone(), shipped(&config, name), 1).unwrap();
+            for _ in 0..2 {
+                let t = rng.random_range(0.0..sim.duration());
+                let exact = sim.lidar_exact(t);
+                let wl = sim.lidar_in_world(t);
+                let o = Point3::from(wl.translation.vector);
+                assert_eq!(exact.len(), sim.lidar().num_rays());
+                for _ in 0..1500 {
+                    let k = rng.random_range(0..exact.len());
+                    let d = wl.rotation * sim.lidar().directions()[k];
+                    let reference = parry_reference(&sim, t, &o, &d);
+                    checked += 1;
+                    match (exact[k], reference.first()) {
+                        (Some((r, h)), Some(&(rr, rh))) => {
+                            assert!(
+                                (r - rr).abs() < 1e-6,
+                                "{name} t={t} ray {k}: {r} ({h:?}) vs parry {rr} ({rh:?})"
+                            );
+                            // The label is parry's unless another body is as near (a tie).
+                            let tie = reference
+                                .iter()
+                                .any(|&(x, y)| y == h && (x - rr).abs() < 1e-6);
+                            assert!(tie, "{name} t={t} ray {k}: {h:?} vs parry {rh:?}");
+                            hit += 1;
+                            labels.insert(h);
+                        }
+                        (None, None) => {}
+                        (got, want) => {
+                            // Only a surface at the very range limit may differ.
+                            let r = got.map(|x| x.0).or(want.map(|x| x.0)).unwrap();
+                            assert!(
+                                r > max - 1e-6,
+                                "{name} t={t} ray {k}: {got:?} vs parry {want:?}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+    assert!(hit > checked / 2, "{hit} of {checked} rays hit something");
+    for h in [
+        Hit::Tunnel,
+        Hit::Truck,
+        Hit::Bucket,
+        Hit::Boom,
+        Hit::Chassis,
+    ] {
+        assert!(labels.contains(&h), "no ray checked against {h:?}");
+    }
+}
+
 #[test]
 fn a_noise_free_scan_puts_every_return_on_the_surface_it_hit() {
     let mut config = default_config();
@@ -558,6 +663,26 @@ fn same_seed_same_frames_bit_for_bit_independent_of_history() {
         c.truth(3.0),
         "the truth does not depend on the sensor seed"
     );
+}
+
+#[test]
+fn frames_do_not_depend_on_the_thread_count() {
+    let mut config = default_config();
+    config.lidar.dust_density = 0.01;
+    let sim = Simulation::new(config.clone(), shipped(&config, "truck_loading"), 4).unwrap();
+    let on = |threads: usize, t: f64| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| sim.lidar_frame(t))
+    };
+    for t in [3.0, 14.0] {
+        let one = on(1, t);
+        assert!(one.points.len() > one.rays / 2);
+        assert_eq!(one, on(3, t), "t = {t}");
+        assert_eq!(one, on(8, t), "t = {t}");
+    }
 }
 
 #[test]

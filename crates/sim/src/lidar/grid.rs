@@ -1,0 +1,392 @@
+//! The scan's exact nearest hits, found triangle by triangle instead of ray by ray.
+//!
+//! Every ray of a scan starts at the optical centre and the rays form a regular azimuth x
+//! elevation grid, so instead of walking a BVH once per ray (about 0.7 µs per ray against the
+//! 200,000-triangle drift, most of it in cache-missing f64 node tests), each triangle within
+//! range is projected once into the grid and tested, with the same two-sided Moller-Trumbore
+//! test, against exactly the rays whose directions can meet it: those inside the bounding box of
+//! its central (gnomonic) projection. A ray-triangle pair outside that box cannot intersect, so
+//! the result is the nearest hit of every ray, as a per-ray BVH cast finds it (test:
+//! `grid_caster_agrees_with_parry_on_random_rays`).
+//!
+//! Projection. The azimuth range is split into sectors of at most 120 degrees; in a sector's
+//! frame `S` (the LiDAR frame turned about z to the sector's middle) every ray of the sector has
+//! `x > 0`, and the point `(u, w) = (y / x, z / x)` of a direction maps lines to lines, so a
+//! triangle (clipped to `x >= DELTA`) projects to the convex hull of its projected vertices. A
+//! ray at sector azimuth `phi` and elevation `el` has `u = tan(phi)`, `w = tan(el) / cos(phi)`,
+//! so the box `[u0, u1] x [w0, w1]` gives a column range and, through the bounds of `cos(phi)`
+//! over the columns, a row range. Index bounds are widened by `PAD` radians, far more than the
+//! rounding of these few operations and the error of the polynomial arc tangent.
+//!
+//! Determinism: triangles are binned to bands of rows in a fixed order (target, sector,
+//! triangle), each band is processed by one task in that order, and a hit replaces the current
+//! one only when strictly nearer, so the result does not depend on the thread count.
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use rayon::prelude::*;
+
+use super::{Hit, Target};
+
+/// Triangles are clipped to `x >= DELTA` in the sector frame before projection, m. Only a surface
+/// within ~DELTA / cos(60 deg) / cos(el) of the optical centre could be missed.
+const DELTA: f64 = 1e-9;
+
+/// Widening of every angular bound, rad (the arc tangent errs by < 2e-8 rad).
+const PAD: f64 = 1e-6;
+
+/// Rows per band (one rayon task each).
+const BAND_ROWS: usize = 4;
+
+/// A contiguous set of columns projected in one frame.
+#[derive(Clone, Debug)]
+pub(crate) struct Sector {
+    /// First and last column.
+    cols: (usize, usize),
+    /// `R_SL`: the LiDAR frame into the sector frame (rotation about z by minus `az_c`).
+    to_sector: nalgebra::UnitQuaternion<f64>,
+    /// Sector's middle azimuth in `L`, rad.
+    az_c: f64,
+    /// `tan(phi)` of the sector's first and last column, widened.
+    u_range: (f64, f64),
+}
+
+/// The ray grid's geometry, precomputed by [`super::Lidar::new`].
+#[derive(Clone, Debug)]
+pub(crate) struct Grid {
+    n_az: usize,
+    n_el: usize,
+    /// Azimuth of column 0's lower edge and column width, rad.
+    az0: f64,
+    az_step: f64,
+    /// Elevation of row 0's lower edge and row height, rad.
+    el0: f64,
+    el_step: f64,
+    sectors: Vec<Sector>,
+    /// Ray directions in their sector's frame, row-major like the LiDAR's.
+    dirs: Vec<Vector3<f64>>,
+}
+
+/// Arc tangent, |error| < 2e-8 rad (Abramowitz & Stegun 4.4.49 on [0, 1], reflected outside).
+pub(crate) fn fast_atan(x: f64) -> f64 {
+    let a = x.abs();
+    let (t, flip) = if a > 1.0 { (1.0 / a, true) } else { (a, false) };
+    let t2 = t * t;
+    let p = 1.0
+        + t2 * (-0.333_331_452_8
+            + t2 * (0.199_935_508_5
+                + t2 * (-0.142_088_994_4
+                    + t2 * (0.106_562_639_3
+                        + t2 * (-0.075_289_640_0
+                            + t2 * (0.042_909_613_8
+                                + t2 * (-0.016_165_736_7 + t2 * 0.002_866_225_7)))))));
+    let r = t * p;
+    let r = if flip {
+        std::f64::consts::FRAC_PI_2 - r
+    } else {
+        r
+    };
+    if x < 0.0 { -r } else { r }
+}
+
+/// A triangle's candidate rays: columns `i0..=i1`, rows `j0..=j1`.
+#[derive(Clone, Copy, Debug)]
+struct Record {
+    /// Index into the projected meshes.
+    mesh: u32,
+    tri: u32,
+    i0: u32,
+    i1: u32,
+    j0: u32,
+    j1: u32,
+}
+
+/// One target's vertices in one sector's frame.
+struct Projected<'a> {
+    indices: &'a [[u32; 3]],
+    /// Vertices in `S`.
+    verts: Vec<Point3<f64>>,
+    hit: Hit,
+    sector: usize,
+}
+
+impl Grid {
+    /// The grid of `n_az x n_el` rays at azimuths `az0 + (i + 0.5) az_step` and elevations
+    /// `el0 + (j + 0.5) el_step` (rad), with their directions in `L` (row-major).
+    pub(crate) fn new(
+        n_az: usize,
+        n_el: usize,
+        (az0, az_step): (f64, f64),
+        (el0, el_step): (f64, f64),
+        dirs_l: &[Vector3<f64>],
+    ) -> Self {
+        let span = (n_az as f64 * az_step).to_degrees();
+        let n_sec = ((span / 120.0).ceil() as usize).clamp(1, n_az);
+        let per = n_az.div_ceil(n_sec);
+        let mut sectors = Vec::new();
+        let az = |i: usize| az0 + (i as f64 + 0.5) * az_step;
+        let mut first = 0;
+        while first < n_az {
+            let last = (first + per - 1).min(n_az - 1);
+            let az_c = 0.5 * (az(first) + az(last));
+            let widen = |u: f64| u + PAD * (1.0 + u.abs());
+            let (u_lo, u_hi) = ((az(first) - az_c).tan(), (az(last) - az_c).tan());
+            sectors.push(Sector {
+                cols: (first, last),
+                to_sector: nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -az_c),
+                az_c,
+                u_range: (-widen(-u_lo), widen(u_hi)),
+            });
+            first = last + 1;
+        }
+        let mut dirs = dirs_l.to_vec();
+        for s in &sectors {
+            for j in 0..n_el {
+                for i in s.cols.0..=s.cols.1 {
+                    let d = &mut dirs[j * n_az + i];
+                    *d = s.to_sector * *d;
+                }
+            }
+        }
+        Self {
+            n_az,
+            n_el,
+            az0,
+            az_step,
+            el0,
+            el_step,
+            sectors,
+            dirs,
+        }
+    }
+
+    /// Nearest hit of every ray (row-major), starting from `init` (range and label per ray; a
+    /// ray keeps its initial value unless a strictly nearer surface is found). `max_range`
+    /// bounds the search: surfaces farther than it are culled.
+    pub(crate) fn cast(
+        &self,
+        lidar_in_world: &Isometry3<f64>,
+        targets: &[Target<'_>],
+        max_range: f64,
+        best: &mut [f64],
+        label: &mut [Option<Hit>],
+    ) {
+        let world_to_l = lidar_in_world.inverse();
+        let mut projected = Vec::new();
+        for t in targets {
+            let to_l = world_to_l * t.pose;
+            for (k, s) in self.sectors.iter().enumerate() {
+                let to_s = nalgebra::Isometry3::from_parts(
+                    (s.to_sector * to_l.translation.vector).into(),
+                    s.to_sector * to_l.rotation,
+                );
+                let verts = t
+                    .mesh
+                    .vertices()
+                    .par_iter()
+                    .with_min_len(4096)
+                    .map(|v| to_s * v)
+                    .collect();
+                projected.push(Projected {
+                    indices: t.mesh.indices(),
+                    verts,
+                    hit: t.hit,
+                    sector: k,
+                });
+            }
+        }
+        // Candidate rays of every triangle, in (target, sector, triangle) order.
+        let mut records: Vec<Record> = Vec::new();
+        for (m, p) in projected.iter().enumerate() {
+            let s = &self.sectors[p.sector];
+            let chunks: Vec<Vec<Record>> = p
+                .indices
+                .par_chunks(8192)
+                .enumerate()
+                .map(|(c, tris)| {
+                    let mut out = Vec::new();
+                    for (n, t) in tris.iter().enumerate() {
+                        let tri = [
+                            p.verts[t[0] as usize],
+                            p.verts[t[1] as usize],
+                            p.verts[t[2] as usize],
+                        ];
+                        if let Some((i0, i1, j0, j1)) = self.footprint(s, &tri, max_range) {
+                            out.push(Record {
+                                mesh: m as u32,
+                                tri: (c * 8192 + n) as u32,
+                                i0: i0 as u32,
+                                i1: i1 as u32,
+                                j0: j0 as u32,
+                                j1: j1 as u32,
+                            });
+                        }
+                    }
+                    out
+                })
+                .collect();
+            records.extend(chunks.into_iter().flatten());
+        }
+        let n_bands = self.n_el.div_ceil(BAND_ROWS);
+        let mut bins: Vec<Vec<u32>> = vec![Vec::new(); n_bands];
+        for (r, rec) in records.iter().enumerate() {
+            let bands = rec.j0 as usize / BAND_ROWS..=rec.j1 as usize / BAND_ROWS;
+            for bin in &mut bins[bands] {
+                bin.push(r as u32);
+            }
+        }
+        let band_len = BAND_ROWS * self.n_az;
+        best.par_chunks_mut(band_len)
+            .zip(label.par_chunks_mut(band_len))
+            .zip(bins.par_iter())
+            .enumerate()
+            .for_each(|(b, ((best, label), bin))| {
+                let r0 = b * BAND_ROWS;
+                let r1 = (r0 + BAND_ROWS).min(self.n_el) - 1;
+                for &r in bin {
+                    let rec = records[r as usize];
+                    let p = &projected[rec.mesh as usize];
+                    let t = p.indices[rec.tri as usize];
+                    let a = p.verts[t[0] as usize];
+                    let e1 = p.verts[t[1] as usize] - a;
+                    let e2 = p.verts[t[2] as usize] - a;
+                    // Moller-Trumbore with the origin at the optical centre: s = -a.
+                    let s = -a.coords;
+                    let q = s.cross(&e1);
+                    let e2q = e2.dot(&q);
+                    for j in (rec.j0 as usize).max(r0)..=(rec.j1 as usize).min(r1) {
+                        let row = j * self.n_az;
+                        let local = (j - r0) * self.n_az;
+                        for i in rec.i0 as usize..=rec.i1 as usize {
+                            let d = &self.dirs[row + i];
+                            let pv = d.cross(&e2);
+                            let det = e1.dot(&pv);
+                            if det.abs() < 1e-300 {
+                                continue;
+                            }
+                            let inv_det = 1.0 / det;
+                            let u = s.dot(&pv) * inv_det;
+                            if !(0.0..=1.0).contains(&u) {
+                                continue;
+                            }
+                            let v = d.dot(&q) * inv_det;
+                            if v < 0.0 || u + v > 1.0 {
+                                continue;
+                            }
+                            let toi = e2q * inv_det;
+                            let k = local + i;
+                            if toi >= 0.0 && toi < best[k] {
+                                best[k] = toi;
+                                label[k] = Some(p.hit);
+                            }
+                        }
+                    }
+                }
+            });
+    }
+
+    /// Columns and rows (inclusive) whose rays may meet the triangle (vertices in the sector
+    /// frame), or `None` when none can within `max_range`.
+    fn footprint(
+        &self,
+        s: &Sector,
+        tri: &[Point3<f64>; 3],
+        max_range: f64,
+    ) -> Option<(usize, usize, usize, usize)> {
+        // Nearest point of the triangle's box to the origin: beyond the range, no hit.
+        let mut lo = tri[0];
+        let mut hi = tri[0];
+        for p in &tri[1..] {
+            lo = lo.inf(p);
+            hi = hi.sup(p);
+        }
+        if hi.x < DELTA {
+            return None;
+        }
+        let mut d2 = 0.0;
+        for a in 0..3 {
+            let g = if lo[a] > 0.0 {
+                lo[a]
+            } else if hi[a] < 0.0 {
+                -hi[a]
+            } else {
+                0.0
+            };
+            d2 += g * g;
+        }
+        if d2 >= max_range * max_range {
+            return None;
+        }
+        // Projected box, clipping to x >= DELTA when needed.
+        let (mut u0, mut u1, mut w0, mut w1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+        let mut add = |p: &Point3<f64>| {
+            let (u, w) = (p.y / p.x, p.z / p.x);
+            u0 = u0.min(u);
+            u1 = u1.max(u);
+            w0 = w0.min(w);
+            w1 = w1.max(w);
+        };
+        if lo.x >= DELTA {
+            tri.iter().for_each(&mut add);
+        } else {
+            for k in 0..3 {
+                let (a, b) = (&tri[k], &tri[(k + 1) % 3]);
+                if a.x >= DELTA {
+                    add(a);
+                }
+                if (a.x >= DELTA) != (b.x >= DELTA) {
+                    let f = (DELTA - a.x) / (b.x - a.x);
+                    let mut c = a + (b - a) * f;
+                    c.x = DELTA;
+                    add(&c);
+                }
+            }
+        }
+        // Columns.
+        let (ur0, ur1) = s.u_range;
+        if u1 < ur0 || u0 > ur1 {
+            return None;
+        }
+        let (u0, u1) = (u0.max(ur0), u1.min(ur1));
+        let col = |phi: f64| (s.az_c + phi - self.az0) / self.az_step - 0.5;
+        let i0 = col(fast_atan(u0) - PAD).ceil().max(s.cols.0 as f64);
+        let i1 = col(fast_atan(u1) + PAD).floor().min(s.cols.1 as f64);
+        if i0 > i1 {
+            return None;
+        }
+        // Rows: tan(el) = w cos(phi), cos(phi) = 1 / sqrt(1 + u^2) over the columns' u.
+        let c_at = |u: f64| 1.0 / (1.0 + u * u).sqrt();
+        let c_min = c_at(u0.abs().max(u1.abs()));
+        let c_max = if u0 <= 0.0 && u1 >= 0.0 {
+            1.0
+        } else {
+            c_at(u0.abs().min(u1.abs()))
+        };
+        let t0 = (w0 * c_min).min(w0 * c_max);
+        let t1 = (w1 * c_min).max(w1 * c_max);
+        let row = |el: f64| (el - self.el0) / self.el_step - 0.5;
+        let j0 = row(fast_atan(t0) - PAD).ceil().max(0.0);
+        let j1 = row(fast_atan(t1) + PAD).floor().min(self.n_el as f64 - 1.0);
+        if j0 > j1 {
+            return None;
+        }
+        Some((i0 as usize, i1 as usize, j0 as usize, j1 as usize))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fast_atan_is_within_its_error_bound() {
+        let mut worst = 0.0_f64;
+        for k in -200_000..=200_000 {
+            let x = k as f64 * 1e-4;
+            worst = worst.max((fast_atan(x) - x.atan()).abs());
+            let y = x * x * x * 1e3;
+            worst = worst.max((fast_atan(y) - y.atan()).abs());
+        }
+        assert!(worst < 2e-8, "worst error {worst}");
+        assert!(worst * 10.0 < PAD);
+    }
+}
