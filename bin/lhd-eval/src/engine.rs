@@ -474,9 +474,27 @@ pub fn explain(
             j.model.t_bl * nalgebra::Point3::new(q[0] as f64, q[1] as f64, q[2] as f64)
         };
         println!(
-            "variant {} ({}): {} clearance {:.4} (voxel {:.4}) fault {:?}",
-            v.name, v.label, r.state, r.clearance, r.voxel_clearance, r.fault
+            "variant {} ({}): {} clearance {:.4} by {} (voxel {:.4}, observed {:.4}, model {:.4}) fault {:?}",
+            v.name,
+            v.label,
+            r.state,
+            r.clearance,
+            r.decided_by.as_str(),
+            r.voxel_clearance,
+            r.observed_clearance,
+            r.model_clearance,
+            r.fault
         );
+        if let Some(h) = &r.hidden {
+            println!(
+                "  hidden surface: clearance {:.4}, bucket sample {} -> foot {} in B, fit rms {:.4} over {} voxels",
+                h.clearance,
+                p(&(j.model.t_bl * h.sample)),
+                p(&(j.model.t_bl * h.foot)),
+                h.rms,
+                h.points
+            );
+        }
         if let Some((a, b)) = &r.closest {
             // What the simulator says each of the two points hit.
             let hit = |q: &[f32; 3]| {

@@ -212,10 +212,11 @@ impl Judge {
             closest_bucket: cb,
             closest_other: co,
             frame: "lidar".into(),
-            part: if r.closest.is_some() {
-                "tunnel".into()
-            } else {
-                String::new()
+            // "tunnel_hidden": the closest rock is inferred behind the bucket (not measured).
+            part: match (r.closest.is_some(), r.decided_by) {
+                (false, _) => String::new(),
+                (true, lhd_detection::tunnel::Basis::Hidden) => "tunnel_hidden".into(),
+                (true, _) => "tunnel".into(),
             },
             tooth_tip: tooth_tip.map_or(nan3, |p| [p.x, p.y, p.z]),
             fault_reason: r.fault.as_ref().map(|f| f.to_string()).unwrap_or_default(),

@@ -71,7 +71,7 @@ fn expected(truth: f64, tol: f64) -> Option<State> {
 fn report(name: &str, rows: &[(f64, f64, String, TunnelResult, TunnelResult)]) {
     for (t, truth, part, p, q) in rows {
         eprintln!(
-            "{name} t={t:5.1} truth {truth:6.3} {part:10} | paper {:9} {:6.3} sizes {:?} | kinematic {:9} {:6.3} (obs {:6.3} model {:6.3}) bucket {} {:?}",
+            "{name} t={t:5.1} truth {truth:6.3} {part:10} | paper {:9} {:6.3} sizes {:?} | kinematic {:9} {:6.3} (obs {:6.3} model {:6.3} hidden {:6.3}) bucket {} {:?}",
             p.state.name(),
             p.clearance,
             p.counts.largest,
@@ -79,6 +79,7 @@ fn report(name: &str, rows: &[(f64, f64, String, TunnelResult, TunnelResult)]) {
             q.clearance,
             q.observed_clearance,
             q.model_clearance,
+            q.hidden.map_or(f64::NAN, |h| h.clearance),
             q.counts.bucket,
             q.fault
         );
@@ -138,9 +139,8 @@ fn paper_scenario_two_centre_is_judged_where_the_nearest_surface_is_visible() {
     let rows = run("wall_centre", 5);
     report("wall_centre", &rows);
     // With the boom down (t < 2 s, t > 18 s) the nearest surface is the floor under the bucket,
-    // hidden from the LiDAR by the bucket and beyond the 7 m range filter ahead of it: neither
-    // mode can see it (both report about 0.9-1.0 m for a true 0.25-0.45 m). Judged: the frames
-    // whose nearest part is the roof or a wall.
+    // hidden from the LiDAR by the bucket: the paper's mode cannot see it. Judged here: the
+    // frames whose nearest part is the roof or a wall.
     let visible: Vec<_> = rows.iter().filter(|r| r.2 != "floor").cloned().collect();
     assert!(visible.len() > 20);
     let (miss, fa) = misses_and_false_alarms(&visible, |r| &r.4);
@@ -166,8 +166,13 @@ fn near_contact_shows_the_paper_modes_failure_and_the_kinematic_modes_alarm() {
             kin.clearance,
             paper.clearance
         );
+        // The rock beside the bucket's front corner is hidden behind the bucket; the surface
+        // continued into that shadow (minus its margin) raises the alarm on every such frame,
+        // without reading the wall much closer than it is.
+        assert_eq!(kin.state, State::Collision, "t={t}: {}", kin.clearance);
+        let margin = TunnelConfig::default().shadow.margin;
         assert!(
-            kin.clearance >= truth - 0.03,
+            kin.clearance >= truth - margin - 0.03,
             "t={t}: {} below truth {truth}",
             kin.clearance
         );

@@ -4,6 +4,7 @@
 //! Nothing here knows LCM, files or clocks: callers pass time stamps in.
 #![warn(missing_docs)]
 
+pub mod shadow;
 pub mod state;
 pub mod truck;
 pub mod tunnel;

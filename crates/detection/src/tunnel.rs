@@ -41,6 +41,7 @@ use lhd_pointcloud::{DbscanParams, NOISE, Point, dbscan, range_filter, voxel_gri
 use nalgebra::{Isometry3, Point3};
 use serde::Deserialize;
 
+use crate::shadow::{HiddenSurface, ShadowConfig};
 use crate::state::{Freshness, State, Thresholds, ThresholdsError};
 
 /// How bucket and environment points are told apart.
@@ -135,7 +136,9 @@ impl Default for DistanceConfig {
 pub struct TunnelConfig {
     /// Segmentation mode. Default `kinematic`.
     pub mode: Mode,
-    /// Range filter: keep points strictly closer than this to the sensor (metres). Paper: 7.
+    /// Range filter: keep points strictly closer than this to the sensor (metres). Paper: 7;
+    /// default 8.5, because on our machine the bucket's front reaches 7.3 m from the LiDAR and
+    /// the rock around it must be in range.
     pub max_range: f64,
     /// Voxel leaf size (metres). Paper: 0.1.
     pub voxel_leaf: f64,
@@ -149,19 +152,23 @@ pub struct TunnelConfig {
     pub distance: DistanceConfig,
     /// Kinematic segmentation.
     pub kinematic: KinematicConfig,
+    /// Kinematic mode: the visible surface continued into the bucket's shadow.
+    #[serde(default)]
+    pub shadow: ShadowConfig,
 }
 
 impl Default for TunnelConfig {
     fn default() -> Self {
         TunnelConfig {
             mode: Mode::Kinematic,
-            max_range: 7.0,
+            max_range: 8.5,
             voxel_leaf: 0.1,
             dbscan: DbscanParams::default(),
             thresholds: Thresholds::default(),
             min_points: 200,
             distance: DistanceConfig::default(),
             kinematic: KinematicConfig::default(),
+            shadow: ShadowConfig::default(),
         }
     }
 }
@@ -221,6 +228,10 @@ impl TunnelConfig {
             ("max_range", self.max_range),
             ("voxel_leaf", self.voxel_leaf),
             ("dbscan.eps", self.dbscan.eps),
+            ("shadow.fit_radius", self.shadow.fit_radius),
+            ("shadow.edge_step", self.shadow.edge_step),
+            ("shadow.surround_radius", self.shadow.surround_radius),
+            ("shadow.inlier_distance", self.shadow.inlier_distance),
         ] {
             if !value.is_finite() || value <= 0.0 {
                 return Err(ConfigError::NotPositive { name, value });
@@ -230,6 +241,9 @@ impl TunnelConfig {
             ("kinematic.bucket_margin", self.kinematic.bucket_margin),
             ("kinematic.machine_margin", self.kinematic.machine_margin),
             ("distance.margin", self.distance.margin),
+            ("shadow.max_fit_rms", self.shadow.max_fit_rms),
+            ("shadow.min_extent", self.shadow.min_extent),
+            ("shadow.margin", self.shadow.margin),
         ] {
             if !value.is_finite() || value < 0.0 {
                 return Err(ConfigError::NotAMargin { name, value });
@@ -390,6 +404,32 @@ pub struct StageTimes {
     pub total_us: u64,
 }
 
+/// Which clearance the reported one is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Basis {
+    /// Nothing was measured (FAULT).
+    #[default]
+    None,
+    /// Observed bucket points to observed environment points.
+    Observed,
+    /// The predicted bucket hull to observed environment points.
+    Model,
+    /// The predicted bucket hull to a surface hidden behind the bucket (an inference).
+    Hidden,
+}
+
+impl Basis {
+    /// A short name for messages and logs.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Basis::None => "",
+            Basis::Observed => "observed",
+            Basis::Model => "model",
+            Basis::Hidden => "hidden",
+        }
+    }
+}
+
 /// The verdict on one frame, with everything needed to explain it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TunnelResult {
@@ -408,6 +448,11 @@ pub struct TunnelResult {
     /// points) and the environment points, refined on original points; NaN otherwise, +inf
     /// when no environment point is within `refine_below`.
     pub model_clearance: f64,
+    /// Kinematic mode: the nearest surface hidden behind the bucket, continued from the visible
+    /// one ([`crate::shadow`]); `None` when there is none (or in paper mode).
+    pub hidden: Option<HiddenSurface>,
+    /// Which of the clearances decided the reported one.
+    pub decided_by: Basis,
     /// Closest bucket point and environment point (LiDAR frame).
     pub closest: Option<(Point, Point)>,
     /// Counts after each stage.
@@ -432,6 +477,8 @@ impl TunnelResult {
             voxel_clearance: f64::NAN,
             observed_clearance: f64::NAN,
             model_clearance: f64::NAN,
+            hidden: None,
+            decided_by: Basis::None,
             closest: None,
             counts: StageCounts::default(),
             times: StageTimes::default(),
@@ -636,18 +683,38 @@ impl TunnelDetector {
             r.times.refine_us = us(t);
         }
         r.observed_clearance = clearance;
+        r.decided_by = Basis::Observed;
         if let BucketPose::Predicted(p) = pose
             && cfg.mode == Mode::Kinematic
         {
             let t = Instant::now();
-            if let Some((d, b, e)) = self.model_distance(p, &members, &f.points, &env, &env_ids) {
-                r.model_clearance = d;
-                if d < clearance {
-                    clearance = d;
-                    r.closest = Some((b, e));
+            let hull = parry3d_f64::shape::ConvexPolyhedron::from_convex_hull(&p.bucket_vertices);
+            match hull
+                .as_ref()
+                .and_then(|h| self.model_distance(h, &members, &f.points, &env, &env_ids))
+            {
+                Some((d, b, e)) => {
+                    r.model_clearance = d;
+                    if d < clearance {
+                        clearance = d;
+                        r.closest = Some((b, e));
+                        r.decided_by = Basis::Model;
+                    }
                 }
-            } else {
-                r.model_clearance = f64::INFINITY;
+                None => r.model_clearance = f64::INFINITY,
+            }
+            if let Some(hull) = &hull {
+                let reach = cfg.shadow.fit_radius.max(cfg.shadow.surround_radius);
+                let near = near_box(&env, hull.points(), reach);
+                r.hidden = crate::shadow::hidden_clearance(hull, &near, &cfg.shadow);
+                if let Some(h) = r.hidden
+                    && h.clearance < clearance
+                {
+                    clearance = h.clearance;
+                    let f32p = |q: &Point3<f64>| [q.x as f32, q.y as f32, q.z as f32];
+                    r.closest = Some((f32p(&h.sample), f32p(&h.foot)));
+                    r.decided_by = Basis::Hidden;
+                }
             }
             r.times.refine_us += us(t);
         }
@@ -663,18 +730,17 @@ impl TunnelDetector {
     /// is that close.
     fn model_distance(
         &self,
-        p: &Prediction,
+        hull: &parry3d_f64::shape::ConvexPolyhedron,
         members: &lhd_pointcloud::voxel::VoxelMembers,
         originals: &[Point],
         env: &[Point],
         env_ids: &[usize],
     ) -> Option<(f64, Point, Point)> {
         use parry3d_f64::query::PointQuery;
-        let hull = parry3d_f64::shape::ConvexPolyhedron::from_convex_hull(&p.bucket_vertices)?;
         let reach = self.cfg.distance.refine_below + self.cfg.delta();
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];
-        for v in &p.bucket_vertices {
+        for v in hull.points() {
             for k in 0..3 {
                 lo[k] = lo[k].min(v[k] - reach);
                 hi[k] = hi[k].max(v[k] + reach);
@@ -763,6 +829,22 @@ impl TunnelDetector {
         }
         Ok(roles)
     }
+}
+
+/// The points of `pts` inside the bounding box of `vertices` grown by `reach`.
+fn near_box(pts: &[Point], vertices: &[Point3<f64>], reach: f64) -> Vec<Point> {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for v in vertices {
+        for k in 0..3 {
+            lo[k] = lo[k].min(v[k] - reach);
+            hi[k] = hi[k].max(v[k] + reach);
+        }
+    }
+    pts.iter()
+        .filter(|q| (0..3).all(|k| (q[k] as f64) >= lo[k] && (q[k] as f64) <= hi[k]))
+        .copied()
+        .collect()
 }
 
 /// Paper mode: cluster 0 (largest) = tunnel, cluster 1 = bucket.
@@ -1130,7 +1212,7 @@ mod tests {
             (0.02, State::Collision),
             (0.05, State::Collision),
             (0.1, State::Collision),
-            (0.2, State::Warning),
+            (0.25, State::Warning),
             (0.8, State::Clear),
         ] {
             let scene = Scene::drift_with_bucket(gap);
@@ -1148,11 +1230,21 @@ mod tests {
             // the floor 0.7 m under the bucket (hidden behind the bucket from the LiDAR, but
             // the model's distance sees the floor around it).
             if gap >= 0.15 {
+                let measured = r.observed_clearance.min(r.model_clearance);
                 assert!(
-                    (r.clearance - gap.min(0.7)).abs() < 0.03,
-                    "gap {gap}: {}",
-                    r.clearance
+                    (measured - gap.min(0.7)).abs() < 0.03,
+                    "gap {gap}: {measured}"
                 );
+                // The wall beside the bucket (or the floor under it) is hidden behind it; its
+                // plane, continued, is at the true distance, reported minus the margin.
+                if let Some(h) = r.hidden {
+                    let margin = d.config().shadow.margin;
+                    assert!(
+                        (h.clearance + margin - gap.min(0.7)).abs() < 0.01,
+                        "gap {gap}: hidden {h:?}"
+                    );
+                }
+                assert!(r.clearance <= measured);
             } else {
                 assert!(r.clearance < d.config().thresholds.collision, "gap {gap}");
             }

@@ -1,0 +1,402 @@
+//! The wall the bucket hides: the visible surface near the bucket continued into the bucket's
+//! own shadow.
+//!
+//! A LiDAR on the machine's centre line cannot see the rock beside the bucket's outer side plates:
+//! the bucket is between them. When the bucket's front corner swings towards the wall, the
+//! nearest rock is exactly there, and a detector that measures only what it sees reports the
+//! nearest *visible* rock, 10 to 20 cm too far (the misses of `near_contact` and `wall_strike`).
+//!
+//! This module makes the assumption a human operator makes: rock surfaces continue. For every
+//! sample on the predicted bucket hull (its vertices and points along its edges), it takes the
+//! environment voxels within `fit_radius`, fits a plane to them (least squares, by the smallest
+//! eigenvector of their covariance), and, when
+//! - the fit is a surface (at least `min_fit_points` voxels, RMS residual at most `max_fit_rms`,
+//!   spread in its plane at least `min_extent`),
+//! - the sample's foot on that plane is hidden from the sensor by the bucket itself (the ray from
+//!   the sensor to the foot enters the bucket's hull first), so no measurement can exist there,
+//!
+//! takes the sample's signed distance to the plane (negative = beyond the surface, i.e. inside
+//! the rock) minus `margin` (the rock's roughness about its plane) as a *hidden clearance*. The
+//! detector reports the smallest of the observed, model and hidden clearances; the hidden one
+//! is an inference, not a measurement, and the result says which one decided.
+//!
+//! A plane minimises over a convex hull at a vertex, so vertices alone would do for one plane;
+//! the edge samples give every part of a 3 m wide bucket a plane fitted to its own neighbourhood.
+
+use lhd_pointcloud::Point;
+use nalgebra::{Matrix3, Point3, SymmetricEigen, Vector3};
+use parry3d_f64::query::{Ray, RayCast};
+use parry3d_f64::shape::ConvexPolyhedron;
+use serde::Deserialize;
+
+/// Settings of the hidden-surface continuation (section `[tunnel.shadow]`).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShadowConfig {
+    /// Continue the visible surface into the bucket's shadow. Default true.
+    pub enabled: bool,
+    /// Environment voxels within this distance of a hull sample fit its local plane (metres).
+    /// Default 1.0.
+    pub fit_radius: f64,
+    /// Fewer voxels than this within `fit_radius`: no plane. Default 12.
+    pub min_fit_points: usize,
+    /// A fit whose RMS residual exceeds this is not a surface (a corner, the pile): no plane
+    /// (metres). Default 0.025.
+    pub max_fit_rms: f64,
+    /// The fitted points must spread at least this far (standard deviation along the plane's
+    /// second axis, metres): a thin strip of points does not define a plane. Default 0.1.
+    pub min_extent: f64,
+    /// Subtracted from a hidden clearance: how far rock may stand out of its fitted plane
+    /// unseen (metres). Default 0.05.
+    pub margin: f64,
+    /// Spacing of the samples along the hull's edges (metres). Default 0.25.
+    pub edge_step: f64,
+    /// Interpolate, never extrapolate: seen from the foot, in the fitted plane, the fitted points
+    /// must leave no empty sector wider than this (degrees). At most 180 puts the foot inside
+    /// their convex hull, so a surface is never continued past its edge (the top of a truck's
+    /// side wall, the end of a pillar). Default 150.
+    pub max_gap_deg: f64,
+    /// The sector test looks this far from the bucket point (metres), at environment voxels
+    /// within `inlier_distance` of the fitted plane: the local fit may lean on one side of the
+    /// shadow, but the surface must be seen on its other sides too. Default 2.0.
+    pub surround_radius: f64,
+    /// Voxels this close to the fitted plane count for the sector test (metres). Default 0.1.
+    pub inlier_distance: f64,
+}
+
+impl Default for ShadowConfig {
+    fn default() -> Self {
+        ShadowConfig {
+            enabled: true,
+            fit_radius: 1.0,
+            min_fit_points: 12,
+            max_fit_rms: 0.025,
+            min_extent: 0.1,
+            margin: 0.05,
+            edge_step: 0.25,
+            max_gap_deg: 150.0,
+            surround_radius: 2.0,
+            inlier_distance: 0.1,
+        }
+    }
+}
+
+/// The nearest hidden surface found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HiddenSurface {
+    /// Signed distance from the bucket sample to the fitted plane, minus the margin (metres).
+    pub clearance: f64,
+    /// The bucket sample (on the hull), sensor frame.
+    pub sample: Point3<f64>,
+    /// Its foot on the fitted plane (hidden from the sensor), sensor frame.
+    pub foot: Point3<f64>,
+    /// RMS residual of the fit (metres).
+    pub rms: f64,
+    /// Voxels in the fit.
+    pub points: usize,
+}
+
+/// Samples on the hull's surface: its vertices and points every `step` along its edges.
+pub fn hull_samples(hull: &ConvexPolyhedron, step: f64) -> Vec<Point3<f64>> {
+    let pts = hull.points();
+    let mut out = pts.to_vec();
+    for e in hull.edges() {
+        let (a, b) = (pts[e.vertices.x as usize], pts[e.vertices.y as usize]);
+        let n = ((b - a).norm() / step).ceil() as usize;
+        for i in 1..n {
+            out.push(a + (b - a) * (i as f64 / n as f64));
+        }
+    }
+    out
+}
+
+/// The smallest hidden clearance of the hull against the environment voxels `env` (sensor
+/// frame: the sensor at the origin), or `None` when no sample has a trusted hidden plane.
+/// `env` should already be restricted to the hull's neighbourhood (it is searched linearly for
+/// each sample).
+pub fn hidden_clearance(
+    hull: &ConvexPolyhedron,
+    env: &[Point],
+    cfg: &ShadowConfig,
+) -> Option<HiddenSurface> {
+    if !cfg.enabled || env.len() < cfg.min_fit_points {
+        return None;
+    }
+    let env: Vec<Vector3<f64>> = env
+        .iter()
+        .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+        .collect();
+    let r2 = cfg.fit_radius * cfg.fit_radius;
+    let s2 = cfg.surround_radius.max(cfg.fit_radius).powi(2);
+    let max_gap = cfg.max_gap_deg.to_radians();
+    let mut best: Option<HiddenSurface> = None;
+    let mut near: Vec<Vector3<f64>> = Vec::new();
+    let mut around: Vec<Vector3<f64>> = Vec::new();
+    for s in hull_samples(hull, cfg.edge_step) {
+        near.clear();
+        around.clear();
+        for q in &env {
+            let d2 = (q - s.coords).norm_squared();
+            if d2 <= r2 {
+                near.push(*q);
+            }
+            if d2 <= s2 {
+                around.push(*q);
+            }
+        }
+        let Some((c, n, rms)) = fit_plane(&near, cfg) else {
+            continue;
+        };
+        // Free space is on the sensor's side of a surface the sensor saw.
+        let n = if n.dot(&(-c)) < 0.0 { -n } else { n };
+        let d = n.dot(&(s.coords - c));
+        let foot = Point3::from(s.coords - n * d);
+        if !hidden_by(hull, &foot) {
+            continue;
+        }
+        around.retain(|q| n.dot(&(q - c)).abs() <= cfg.inlier_distance);
+        if largest_gap(&around, &foot.coords, &n) > max_gap {
+            continue;
+        }
+        let clearance = d - cfg.margin;
+        if best.is_none_or(|b| clearance < b.clearance) {
+            best = Some(HiddenSurface {
+                clearance,
+                sample: s,
+                foot,
+                rms,
+                points: near.len(),
+            });
+        }
+    }
+    best
+}
+
+/// Least-squares plane through `pts`: centroid, unit normal, RMS residual; `None` when the
+/// points are too few, too rough or too thin to be a surface.
+fn fit_plane(
+    pts: &[Vector3<f64>],
+    cfg: &ShadowConfig,
+) -> Option<(Vector3<f64>, Vector3<f64>, f64)> {
+    if pts.len() < cfg.min_fit_points {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let c = pts.iter().sum::<Vector3<f64>>() / n;
+    let mut cov = Matrix3::zeros();
+    for p in pts {
+        let d = p - c;
+        cov += d * d.transpose();
+    }
+    cov /= n;
+    let eig = SymmetricEigen::new(cov);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    let rms = eig.eigenvalues[order[0]].max(0.0).sqrt();
+    let extent = eig.eigenvalues[order[1]].max(0.0).sqrt();
+    if rms > cfg.max_fit_rms || extent < cfg.min_extent {
+        return None;
+    }
+    let normal = eig.eigenvectors.column(order[0]).into_owned();
+    Some((c, normal.normalize(), rms))
+}
+
+/// The widest empty sector (radians) around `foot` of `pts` projected onto the plane through
+/// `foot` with normal `n`: below pi exactly when the foot is inside their convex hull.
+fn largest_gap(pts: &[Vector3<f64>], foot: &Vector3<f64>, n: &Vector3<f64>) -> f64 {
+    let u = n
+        .cross(&if n.x.abs() < 0.9 {
+            Vector3::x()
+        } else {
+            Vector3::y()
+        })
+        .normalize();
+    let v = n.cross(&u);
+    let mut angles: Vec<f64> = pts
+        .iter()
+        .filter_map(|p| {
+            let d = p - foot;
+            let (a, b) = (d.dot(&u), d.dot(&v));
+            (a * a + b * b > 1e-12).then(|| b.atan2(a))
+        })
+        .collect();
+    if angles.is_empty() {
+        return std::f64::consts::TAU;
+    }
+    angles.sort_by(f64::total_cmp);
+    let wrap = angles[0] + std::f64::consts::TAU - angles[angles.len() - 1];
+    angles.windows(2).map(|w| w[1] - w[0]).fold(wrap, f64::max)
+}
+
+/// True when the segment from the sensor (origin) to `p` enters the hull before reaching `p`:
+/// the sensor cannot see `p` past the bucket.
+fn hidden_by(hull: &ConvexPolyhedron, p: &Point3<f64>) -> bool {
+    let len = p.coords.norm();
+    if len <= 0.0 {
+        return false;
+    }
+    let ray = Ray::new(Point3::origin(), p.coords / len);
+    hull.cast_local_ray(&ray, len, true)
+        .is_some_and(|toi| toi < len - 1e-6)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 1 m cube centred at (4, 0, 0) seen from the origin, and a wall plane y = w.
+    fn cube() -> ConvexPolyhedron {
+        let mut v = Vec::new();
+        for x in [3.5, 4.5] {
+            for y in [-0.5, 0.5] {
+                for z in [-0.5, 0.5] {
+                    v.push(Point3::new(x, y, z));
+                }
+            }
+        }
+        ConvexPolyhedron::from_convex_hull(&v).unwrap()
+    }
+
+    /// Wall points y = w on a 0.1 m grid, x in `xs`, z in [-1, 1], minus what the cube hides.
+    fn wall(w: f64, xs: std::ops::Range<f64>, hull: &ConvexPolyhedron) -> Vec<Point> {
+        let mut out = Vec::new();
+        let mut x = xs.start;
+        while x < xs.end {
+            let mut z = -1.0;
+            while z <= 1.0 {
+                let p = Point3::new(x, w, z);
+                if !hidden_by(hull, &p) {
+                    out.push([x as f32, w as f32, z as f32]);
+                }
+                z += 0.1;
+            }
+            x += 0.1;
+        }
+        out
+    }
+
+    #[test]
+    fn a_hidden_wall_beside_the_box_is_continued_from_what_is_seen() {
+        let hull = cube();
+        let cfg = ShadowConfig {
+            margin: 0.0,
+            ..Default::default()
+        };
+        // The wall 0.05 m beside the cube's side y = 0.5: the part beside the cube is hidden.
+        let pts = wall(0.55, 2.0..6.0, &hull);
+        assert!(pts.len() < 40 * 21 - 50, "the test wall must have its hole");
+        let h = hidden_clearance(&hull, &pts, &cfg).expect("a hidden plane");
+        assert!(
+            (h.clearance - 0.05).abs() < 1e-3,
+            "clearance {} (sample {:?})",
+            h.clearance,
+            h.sample
+        );
+        assert!(h.rms < 1e-6);
+        // The margin is subtracted.
+        let m = hidden_clearance(&hull, &pts, &ShadowConfig::default()).unwrap();
+        assert!((m.clearance - (0.05 - ShadowConfig::default().margin)).abs() < 1e-3);
+    }
+
+    #[test]
+    fn a_visible_surface_is_left_to_the_measurement() {
+        let hull = cube();
+        // A wall in front of the cube (x = 3.3, between the sensor and the cube) is seen, and a
+        // wall far behind it (x = 9) is farther than the fit radius: no hidden plane either way.
+        let mut front = Vec::new();
+        for y in -10..=10 {
+            for z in -10..=10 {
+                front.push([3.3f32, y as f32 * 0.1, z as f32 * 0.1]);
+            }
+        }
+        assert_eq!(
+            hidden_clearance(&hull, &front, &ShadowConfig::default()),
+            None
+        );
+    }
+
+    #[test]
+    fn rough_or_thin_point_sets_are_not_planes() {
+        let hull = cube();
+        // Scattered points around the cube's corner: no surface.
+        let mut rough = Vec::new();
+        let mut s = 12345u64;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 33) as f64 / (1u64 << 31) as f64) - 0.5
+        };
+        for _ in 0..200 {
+            rough.push([
+                (4.5 + rnd()) as f32,
+                (0.8 + rnd()) as f32,
+                (0.5 + rnd()) as f32,
+            ]);
+        }
+        assert_eq!(
+            hidden_clearance(&hull, &rough, &ShadowConfig::default()),
+            None
+        );
+        // A single line of points beside the cube: too thin.
+        let line: Vec<Point> = (0..40).map(|i| [2.0 + 0.1 * i as f32, 0.6, 0.9]).collect();
+        assert_eq!(
+            hidden_clearance(&hull, &line, &ShadowConfig::default()),
+            None
+        );
+    }
+
+    #[test]
+    fn a_sample_beyond_the_surface_reads_negative() {
+        let hull = cube();
+        // The wall at y = 0.45 cuts 5 cm into the cube; the part of the wall inside and
+        // behind the cube is not seen.
+        let pts = wall(0.45, 2.0..6.0, &hull);
+        let cfg = ShadowConfig {
+            margin: 0.0,
+            ..Default::default()
+        };
+        let h = hidden_clearance(&hull, &pts, &cfg).expect("a hidden plane");
+        assert!((h.clearance + 0.05).abs() < 1e-3, "{}", h.clearance);
+    }
+
+    #[test]
+    fn a_surface_is_not_continued_past_its_edge() {
+        let hull = cube();
+        let cfg = ShadowConfig {
+            margin: 0.0,
+            ..Default::default()
+        };
+        // The wall beside the cube, but only below z = -0.3: the plane y = 0.55 would pass
+        // 5 cm from the cube, yet nothing says the wall goes on up behind it.
+        let pts: Vec<Point> = wall(0.55, 2.0..6.0, &hull)
+            .into_iter()
+            .filter(|p| p[2] < -0.3)
+            .collect();
+        assert!(pts.len() > 100);
+        assert_eq!(hidden_clearance(&hull, &pts, &cfg), None);
+        // The angular test itself: a foot inside a ring of points, and one beside a half-plane.
+        let ring: Vec<Vector3<f64>> = (0..12)
+            .map(|i| {
+                let a = i as f64 * std::f64::consts::TAU / 12.0;
+                Vector3::new(a.cos(), a.sin(), 0.0)
+            })
+            .collect();
+        let z = Vector3::z();
+        assert!(
+            (largest_gap(&ring, &Vector3::zeros(), &z) - std::f64::consts::TAU / 12.0).abs() < 1e-9
+        );
+        assert!(largest_gap(&ring, &Vector3::new(2.0, 0.0, 0.0), &z) > std::f64::consts::PI);
+    }
+
+    #[test]
+    fn disabled() {
+        let hull = cube();
+        let pts = wall(0.55, 2.0..6.0, &hull);
+        let off = ShadowConfig {
+            enabled: false,
+            ..Default::default()
+        };
+        assert_eq!(hidden_clearance(&hull, &pts, &off), None);
+    }
+}
