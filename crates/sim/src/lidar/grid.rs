@@ -88,6 +88,23 @@ pub(crate) fn fast_atan(x: f64) -> f64 {
     if x < 0.0 { -r } else { r }
 }
 
+/// The least integer >= x, clamped to `[lo - 1, hi + 1]` (no libm call: without SSE4.1,
+/// `f64::ceil` is a software routine).
+fn ceil_in(x: f64, lo: usize, hi: usize) -> isize {
+    let x = x.clamp(lo as f64 - 1.0, hi as f64 + 1.0);
+    let i = x as isize;
+    let c = if (i as f64) < x { i + 1 } else { i };
+    c.clamp(lo as isize, hi as isize + 1)
+}
+
+/// The greatest integer <= x, clamped to `[lo - 1, hi]`.
+fn floor_in(x: f64, lo: usize, hi: usize) -> isize {
+    let x = x.clamp(lo as f64 - 1.0, hi as f64 + 1.0);
+    let i = x as isize;
+    let f = if (i as f64) > x { i - 1 } else { i };
+    f.clamp(lo as isize - 1, hi as isize)
+}
+
 /// A triangle's candidate rays: columns `i0..=i1`, rows `j0..=j1`.
 #[derive(Clone, Copy, Debug)]
 struct Record {
@@ -106,7 +123,6 @@ struct Projected<'a> {
     /// Vertices in `S`.
     verts: Vec<Point3<f64>>,
     hit: Hit,
-    sector: usize,
 }
 
 impl Grid {
@@ -172,59 +188,57 @@ impl Grid {
     ) {
         let world_to_l = lidar_in_world.inverse();
         let mut projected = Vec::new();
+        // Candidate rays of every triangle, in (target, sector, triangle) order.
+        let mut records: Vec<Record> = Vec::new();
         for t in targets {
             let to_l = world_to_l * t.pose;
-            for (k, s) in self.sectors.iter().enumerate() {
-                let to_s = nalgebra::Isometry3::from_parts(
+            for s in &self.sectors {
+                let to_s = Isometry3::from_parts(
                     (s.to_sector * to_l.translation.vector).into(),
                     s.to_sector * to_l.rotation,
                 );
-                let verts = t
+                let verts: Vec<Point3<f64>> = t
                     .mesh
                     .vertices()
                     .par_iter()
                     .with_min_len(4096)
                     .map(|v| to_s * v)
                     .collect();
+                let m = projected.len() as u32;
+                let indices = t.mesh.indices();
+                let chunks: Vec<Vec<Record>> = indices
+                    .par_chunks(4096)
+                    .enumerate()
+                    .map(|(c, tris)| {
+                        let mut out = Vec::new();
+                        for (n, t) in tris.iter().enumerate() {
+                            let n = (c * 4096 + n) as u32;
+                            let tri = [
+                                verts[t[0] as usize],
+                                verts[t[1] as usize],
+                                verts[t[2] as usize],
+                            ];
+                            if let Some((i0, i1, j0, j1)) = self.footprint(s, &tri, max_range) {
+                                out.push(Record {
+                                    mesh: m,
+                                    tri: n,
+                                    i0,
+                                    i1,
+                                    j0,
+                                    j1,
+                                });
+                            }
+                        }
+                        out
+                    })
+                    .collect();
+                records.extend(chunks.into_iter().flatten());
                 projected.push(Projected {
-                    indices: t.mesh.indices(),
+                    indices,
                     verts,
                     hit: t.hit,
-                    sector: k,
                 });
             }
-        }
-        // Candidate rays of every triangle, in (target, sector, triangle) order.
-        let mut records: Vec<Record> = Vec::new();
-        for (m, p) in projected.iter().enumerate() {
-            let s = &self.sectors[p.sector];
-            let chunks: Vec<Vec<Record>> = p
-                .indices
-                .par_chunks(8192)
-                .enumerate()
-                .map(|(c, tris)| {
-                    let mut out = Vec::new();
-                    for (n, t) in tris.iter().enumerate() {
-                        let tri = [
-                            p.verts[t[0] as usize],
-                            p.verts[t[1] as usize],
-                            p.verts[t[2] as usize],
-                        ];
-                        if let Some((i0, i1, j0, j1)) = self.footprint(s, &tri, max_range) {
-                            out.push(Record {
-                                mesh: m as u32,
-                                tri: (c * 8192 + n) as u32,
-                                i0: i0 as u32,
-                                i1: i1 as u32,
-                                j0: j0 as u32,
-                                j1: j1 as u32,
-                            });
-                        }
-                    }
-                    out
-                })
-                .collect();
-            records.extend(chunks.into_iter().flatten());
         }
         let n_bands = self.n_el.div_ceil(BAND_ROWS);
         let mut bins: Vec<Vec<u32>> = vec![Vec::new(); n_bands];
@@ -291,13 +305,15 @@ impl Grid {
         s: &Sector,
         tri: &[Point3<f64>; 3],
         max_range: f64,
-    ) -> Option<(usize, usize, usize, usize)> {
+    ) -> Option<(u32, u32, u32, u32)> {
         // Nearest point of the triangle's box to the origin: beyond the range, no hit.
         let mut lo = tri[0];
         let mut hi = tri[0];
         for p in &tri[1..] {
-            lo = lo.inf(p);
-            hi = hi.sup(p);
+            for a in 0..3 {
+                lo[a] = lo[a].min(p[a]);
+                hi[a] = hi[a].max(p[a]);
+            }
         }
         if hi.x < DELTA {
             return None;
@@ -348,8 +364,8 @@ impl Grid {
         }
         let (u0, u1) = (u0.max(ur0), u1.min(ur1));
         let col = |phi: f64| (s.az_c + phi - self.az0) / self.az_step - 0.5;
-        let i0 = col(fast_atan(u0) - PAD).ceil().max(s.cols.0 as f64);
-        let i1 = col(fast_atan(u1) + PAD).floor().min(s.cols.1 as f64);
+        let i0 = ceil_in(col(fast_atan(u0) - PAD), s.cols.0, s.cols.1);
+        let i1 = floor_in(col(fast_atan(u1) + PAD), s.cols.0, s.cols.1);
         if i0 > i1 {
             return None;
         }
@@ -364,12 +380,12 @@ impl Grid {
         let t0 = (w0 * c_min).min(w0 * c_max);
         let t1 = (w1 * c_min).max(w1 * c_max);
         let row = |el: f64| (el - self.el0) / self.el_step - 0.5;
-        let j0 = row(fast_atan(t0) - PAD).ceil().max(0.0);
-        let j1 = row(fast_atan(t1) + PAD).floor().min(self.n_el as f64 - 1.0);
+        let j0 = ceil_in(row(fast_atan(t0) - PAD), 0, self.n_el - 1);
+        let j1 = floor_in(row(fast_atan(t1) + PAD), 0, self.n_el - 1);
         if j0 > j1 {
             return None;
         }
-        Some((i0 as usize, i1 as usize, j0 as usize, j1 as usize))
+        Some((i0 as u32, i1 as u32, j0 as u32, j1 as u32))
     }
 }
 
