@@ -8,6 +8,8 @@
 use crate::Point;
 use crate::keys::{self, CellsError, KeyMap};
 
+mod fast;
+
 /// Why a cloud could not be downsampled.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum VoxelError {
@@ -120,6 +122,15 @@ pub fn voxel_grid(points: &[Point], leaf: f64) -> Result<VoxelGrid, VoxelError> 
     if !leaf.is_finite() || leaf <= 0.0 {
         return Err(VoxelError::BadLeaf(leaf));
     }
+    match fast::voxel_grid(points, leaf) {
+        Some(r) => r,
+        None => voxel_grid_general(points, leaf),
+    }
+}
+
+/// The general path: any finite input, with the overflow errors. [`fast::voxel_grid`] gives the
+/// same result on the clouds it accepts.
+fn voxel_grid_general(points: &[Point], leaf: f64) -> Result<VoxelGrid, VoxelError> {
     let cells = keys::cells(points, leaf).map_err(|e| match e {
         CellsError::NotRepresentable { index } => VoxelError::NotRepresentable {
             index,

@@ -53,6 +53,39 @@ fn cloud() -> impl Strategy<Value = Vec<Point>> {
     ]
 }
 
+/// Clouds for the voxel grid in addition to [`cloud`]: scan-like walks (runs of points sharing
+/// a voxel, and returns to earlier voxels, as LiDAR returns arrive) and far points whose
+/// quotients `p / leaf` exceed the single-precision fast path (exact division per coordinate).
+fn voxel_cloud() -> impl Strategy<Value = Vec<Point>> {
+    let walk = (
+        prop::array::uniform3(-1.0f32..1.0),
+        prop::collection::vec((prop::array::uniform3(-0.03f32..0.03), 0u8..20), 0..300),
+    )
+        .prop_map(|(start, steps)| {
+            let mut p = start;
+            let mut out = Vec::new();
+            for (d, jump) in steps {
+                if jump == 0 {
+                    p = start;
+                }
+                for k in 0..3 {
+                    p[k] += d[k];
+                }
+                out.push(p);
+            }
+            out
+        });
+    let far = prop::collection::vec(prop::array::uniform3(-3000.0f32..3000.0), 0..60);
+    let near_far =
+        prop::collection::vec((prop::array::uniform3(-1.0f32..1.0), any::<bool>()), 0..100)
+            .prop_map(|v| {
+                v.into_iter()
+                    .map(|(p, f)| if f { [p[0] * 2000.0, p[1], p[2]] } else { p })
+                    .collect()
+            });
+    prop_oneof![cloud(), walk, far, near_far]
+}
+
 /// The partition of core points, as a canonical form: for each core point, the smallest core
 /// index in its cluster.
 fn core_partition(c: &lhd_pointcloud::Clustering) -> Vec<Option<usize>> {
@@ -70,7 +103,7 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(300))]
 
     #[test]
-    fn voxel_centroids_match_reference(pts in cloud(), leaf in prop_oneof![Just(0.1), Just(0.125), 0.01f64..0.5]) {
+    fn voxel_centroids_match_reference(pts in voxel_cloud(), leaf in prop_oneof![Just(0.1), Just(0.125), 0.01f64..0.5]) {
         let g = voxel_grid(&pts, leaf).unwrap();
         let r = reference::voxel_centroids(&pts, leaf);
         prop_assert_eq!(g.len(), r.len());
@@ -147,6 +180,27 @@ proptest! {
                 prop_assert!((dist2(&f.query, &f.target).sqrt() - f.distance).abs() <= 1e-15);
             }
             (f, s) => prop_assert!(false, "fast {:?} vs reference {:?}", f, s),
+        }
+    }
+}
+
+#[test]
+fn voxel_grid_matches_reference_on_a_lidar_frame() {
+    // 480 x 240 rays in scan order: the fast path's runs, blocks and revisits at full size.
+    let pts = lhd_pointcloud::synthetic::Scene::drift_with_bucket(0.05)
+        .scan(&lhd_pointcloud::synthetic::Lidar::default(), 3)
+        .points;
+    assert!(pts.len() > 50_000);
+    for leaf in [0.1, 0.05, 0.3] {
+        let g = voxel_grid(&pts, leaf).unwrap();
+        let r = reference::voxel_centroids(&pts, leaf);
+        assert_eq!(g.len(), r.len());
+        for (v, (idx, c, n)) in r.iter().enumerate() {
+            assert_eq!((g.indices[v], g.centroids[v], g.counts[v]), (*idx, *c, *n));
+        }
+        for (i, p) in pts.iter().enumerate() {
+            let want = [0, 1, 2].map(|a| (p[a] as f64 / leaf).floor() as i64);
+            assert_eq!(g.indices[g.voxel_of_point[i] as usize], want);
         }
     }
 }
