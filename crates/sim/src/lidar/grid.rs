@@ -48,6 +48,9 @@ pub(crate) struct Sector {
     az_c: f64,
     /// `tan(phi)` of the sector's first and last column, widened.
     u_range: (f64, f64),
+    /// Widened bounds of `w = z / x` over the sector's rays: with `u_range` they make four planes
+    /// through the optical centre that enclose every ray of the sector.
+    w_range: (f64, f64),
 }
 
 /// The ray grid's geometry, precomputed by [`super::Lidar::new`].
@@ -88,10 +91,23 @@ pub(crate) fn fast_atan(x: f64) -> f64 {
     if x < 0.0 { -r } else { r }
 }
 
+/// Minimum of two finite numbers (one `minsd`; `f64::min`'s NaN rule costs several
+/// instructions on this target).
+#[inline(always)]
+fn mn(a: f64, b: f64) -> f64 {
+    if a < b { a } else { b }
+}
+
+/// Maximum of two finite numbers.
+#[inline(always)]
+fn mx(a: f64, b: f64) -> f64 {
+    if a > b { a } else { b }
+}
+
 /// The least integer >= x, clamped to `[lo - 1, hi + 1]` (no libm call: without SSE4.1,
 /// `f64::ceil` is a software routine).
 fn ceil_in(x: f64, lo: usize, hi: usize) -> isize {
-    let x = x.clamp(lo as f64 - 1.0, hi as f64 + 1.0);
+    let x = mx(mn(x, hi as f64 + 1.0), lo as f64 - 1.0);
     let i = x as isize;
     let c = if (i as f64) < x { i + 1 } else { i };
     c.clamp(lo as isize, hi as isize + 1)
@@ -99,11 +115,28 @@ fn ceil_in(x: f64, lo: usize, hi: usize) -> isize {
 
 /// The greatest integer <= x, clamped to `[lo - 1, hi]`.
 fn floor_in(x: f64, lo: usize, hi: usize) -> isize {
-    let x = x.clamp(lo as f64 - 1.0, hi as f64 + 1.0);
+    let x = mx(mn(x, hi as f64 + 1.0), lo as f64 - 1.0);
     let i = x as isize;
     let f = if (i as f64) > x { i - 1 } else { i };
     f.clamp(lo as isize - 1, hi as isize)
 }
+
+/// A vertex as the view sees it: which planes of the sector's view it is outside (bits
+/// `BEHIND`, `LEFT`, `RIGHT`, `BELOW`, `ABOVE`), and in front of the sensor its projection
+/// `(u, w)` and the column coordinate of `u`.
+#[derive(Clone, Copy, Debug, Default)]
+struct View {
+    code: u8,
+    u: f64,
+    w: f64,
+    col: f64,
+}
+
+const BEHIND: u8 = 1;
+const LEFT: u8 = 2;
+const RIGHT: u8 = 4;
+const BELOW: u8 = 8;
+const ABOVE: u8 = 16;
 
 /// A triangle's candidate rays: columns `i0..=i1`, rows `j0..=j1`.
 #[derive(Clone, Copy, Debug)]
@@ -146,11 +179,18 @@ impl Grid {
             let az_c = 0.5 * (az(first) + az(last));
             let widen = |u: f64| u + PAD * (1.0 + u.abs());
             let (u_lo, u_hi) = ((az(first) - az_c).tan(), (az(last) - az_c).tan());
+            let (u0, u1) = (-widen(-u_lo), widen(u_hi));
+            // w = tan(el) / cos(phi): largest in magnitude at the widest column when el != 0.
+            let stretch = (1.0 + u0.abs().max(u1.abs()).powi(2)).sqrt();
+            let (el_lo, el_hi) = (el0 + 0.5 * el_step, el0 + (n_el as f64 - 0.5) * el_step);
+            let w1 = el_hi.tan() * if el_hi > 0.0 { stretch } else { 1.0 };
+            let w0 = el_lo.tan() * if el_lo < 0.0 { stretch } else { 1.0 };
             sectors.push(Sector {
                 cols: (first, last),
                 to_sector: nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -az_c),
                 az_c,
-                u_range: (-widen(-u_lo), widen(u_hi)),
+                u_range: (u0, u1),
+                w_range: (-widen(-w0), widen(w1)),
             });
             first = last + 1;
         }
@@ -197,13 +237,16 @@ impl Grid {
                     (s.to_sector * to_l.translation.vector).into(),
                     s.to_sector * to_l.rotation,
                 );
-                let verts: Vec<Point3<f64>> = t
+                let (verts, views): (Vec<Point3<f64>>, Vec<View>) = t
                     .mesh
                     .vertices()
                     .par_iter()
                     .with_min_len(4096)
-                    .map(|v| to_s * v)
-                    .collect();
+                    .map(|v| {
+                        let p = to_s * v;
+                        (p, self.view(s, &p))
+                    })
+                    .unzip();
                 let m = projected.len() as u32;
                 let indices = t.mesh.indices();
                 let chunks: Vec<Vec<Record>> = indices
@@ -213,12 +256,13 @@ impl Grid {
                         let mut out = Vec::new();
                         for (n, t) in tris.iter().enumerate() {
                             let n = (c * 4096 + n) as u32;
-                            let tri = [
-                                verts[t[0] as usize],
-                                verts[t[1] as usize],
-                                verts[t[2] as usize],
-                            ];
-                            if let Some((i0, i1, j0, j1)) = self.footprint(s, &tri, max_range) {
+                            let v = t.map(|k| &views[k as usize]);
+                            if v[0].code & v[1].code & v[2].code != 0 {
+                                // All three corners outside one plane of the view.
+                                continue;
+                            }
+                            let tri = t.map(|k| verts[k as usize]);
+                            if let Some((i0, i1, j0, j1)) = self.footprint(s, &tri, v, max_range) {
                                 out.push(Record {
                                     mesh: m,
                                     tri: n,
@@ -259,6 +303,7 @@ impl Grid {
                 for &r in bin {
                     let rec = records[r as usize];
                     let p = &projected[rec.mesh as usize];
+                    let p_hit = p.hit;
                     let t = p.indices[rec.tri as usize];
                     let a = p.verts[t[0] as usize];
                     let e1 = p.verts[t[1] as usize] - a;
@@ -267,30 +312,40 @@ impl Grid {
                     let s = -a.coords;
                     let q = s.cross(&e1);
                     let e2q = e2.dot(&q);
+                    let (e1, e2, s, q) = (e1.data.0[0], e2.data.0[0], s.data.0[0], q.data.0[0]);
                     for j in (rec.j0 as usize).max(r0)..=(rec.j1 as usize).min(r1) {
                         let row = j * self.n_az;
                         let local = (j - r0) * self.n_az;
-                        for i in rec.i0 as usize..=rec.i1 as usize {
-                            let d = &self.dirs[row + i];
-                            let pv = d.cross(&e2);
-                            let det = e1.dot(&pv);
+                        let i0 = rec.i0 as usize;
+                        let i1 = rec.i1 as usize;
+                        let dirs = &self.dirs[row + i0..=row + i1];
+                        let best = &mut best[local + i0..=local + i1];
+                        let label = &mut label[local + i0..=local + i1];
+                        for ((d, best), label) in dirs.iter().zip(best).zip(label) {
+                            let d = &d.data.0[0];
+                            // p = d x e2
+                            let p = [
+                                d[1] * e2[2] - d[2] * e2[1],
+                                d[2] * e2[0] - d[0] * e2[2],
+                                d[0] * e2[1] - d[1] * e2[0],
+                            ];
+                            let det = e1[0] * p[0] + e1[1] * p[1] + e1[2] * p[2];
                             if det.abs() < 1e-300 {
                                 continue;
                             }
                             let inv_det = 1.0 / det;
-                            let u = s.dot(&pv) * inv_det;
+                            let u = (s[0] * p[0] + s[1] * p[1] + s[2] * p[2]) * inv_det;
                             if !(0.0..=1.0).contains(&u) {
                                 continue;
                             }
-                            let v = d.dot(&q) * inv_det;
+                            let v = (d[0] * q[0] + d[1] * q[1] + d[2] * q[2]) * inv_det;
                             if v < 0.0 || u + v > 1.0 {
                                 continue;
                             }
                             let toi = e2q * inv_det;
-                            let k = local + i;
-                            if toi >= 0.0 && toi < best[k] {
-                                best[k] = toi;
-                                label[k] = Some(p.hit);
+                            if toi >= 0.0 && toi < *best {
+                                *best = toi;
+                                *label = Some(p_hit);
                             }
                         }
                     }
@@ -298,52 +353,87 @@ impl Grid {
             });
     }
 
+    /// Column coordinate (column index + fraction) of sector azimuth `phi`.
+    fn col(&self, s: &Sector, phi: f64) -> f64 {
+        (s.az_c + phi - self.az0) / self.az_step - 0.5
+    }
+
+    /// A vertex (in the sector frame) against the sector's view.
+    fn view(&self, s: &Sector, p: &Point3<f64>) -> View {
+        if p.x < DELTA {
+            return View {
+                code: BEHIND,
+                ..View::default()
+            };
+        }
+        // Outside a plane through the origin: all of the triangle's corners there means no ray
+        // of the sector reaches it (the tolerance only keeps rounding on the safe side).
+        const TOL: f64 = 1e-12;
+        let ((u0, u1), (w0, w1)) = (s.u_range, s.w_range);
+        let mut code = 0;
+        if u0 * p.x - p.y > TOL {
+            code |= LEFT;
+        }
+        if p.y - u1 * p.x > TOL {
+            code |= RIGHT;
+        }
+        if w0 * p.x - p.z > TOL {
+            code |= BELOW;
+        }
+        if p.z - w1 * p.x > TOL {
+            code |= ABOVE;
+        }
+        let (u, w) = (p.y / p.x, p.z / p.x);
+        View {
+            code,
+            u,
+            w,
+            col: self.col(s, fast_atan(mx(mn(u, u1), u0))),
+        }
+    }
+
     /// Columns and rows (inclusive) whose rays may meet the triangle (vertices in the sector
-    /// frame), or `None` when none can within `max_range`.
+    /// frame, and their views), or `None` when none can within `max_range`.
     fn footprint(
         &self,
         s: &Sector,
         tri: &[Point3<f64>; 3],
+        views: [&View; 3],
         max_range: f64,
     ) -> Option<(u32, u32, u32, u32)> {
         // Nearest point of the triangle's box to the origin: beyond the range, no hit.
-        let mut lo = tri[0];
-        let mut hi = tri[0];
-        for p in &tri[1..] {
-            for a in 0..3 {
-                lo[a] = lo[a].min(p[a]);
-                hi[a] = hi[a].max(p[a]);
-            }
-        }
-        if hi.x < DELTA {
-            return None;
-        }
+        let [a, b, c] = tri.map(|p| p.coords.data.0[0]);
         let mut d2 = 0.0;
-        for a in 0..3 {
-            let g = if lo[a] > 0.0 {
-                lo[a]
-            } else if hi[a] < 0.0 {
-                -hi[a]
-            } else {
-                0.0
-            };
+        for ((a, b), c) in a.iter().zip(&b).zip(&c) {
+            let lo = mn(mn(*a, *b), *c);
+            let hi = mx(mx(*a, *b), *c);
+            let g = mx(mx(-hi, lo), 0.0);
             d2 += g * g;
         }
         if d2 >= max_range * max_range {
             return None;
         }
         // Projected box, clipping to x >= DELTA when needed.
-        let (mut u0, mut u1, mut w0, mut w1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-        let mut add = |p: &Point3<f64>| {
-            let (u, w) = (p.y / p.x, p.z / p.x);
-            u0 = u0.min(u);
-            u1 = u1.max(u);
-            w0 = w0.min(w);
-            w1 = w1.max(w);
-        };
-        if lo.x >= DELTA {
-            tri.iter().for_each(&mut add);
+        let (ur0, ur1) = s.u_range;
+        let (mut u0, mut u1, mut w0, mut w1);
+        let (c0, c1);
+        if views.iter().all(|v| v.code & BEHIND == 0) {
+            let [a, b, c] = views;
+            u0 = mn(mn(a.u, b.u), c.u);
+            u1 = mx(mx(a.u, b.u), c.u);
+            w0 = mn(mn(a.w, b.w), c.w);
+            w1 = mx(mx(a.w, b.w), c.w);
+            c0 = mn(mn(a.col, b.col), c.col);
+            c1 = mx(mx(a.col, b.col), c.col);
         } else {
+            (u0, u1, w0, w1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+            let mut add = |p: &Point3<f64>| {
+                let (u, w) = (p.y / p.x, p.z / p.x);
+                u0 = mn(u0, u);
+                u1 = mx(u1, u);
+                w0 = mn(w0, w);
+                w1 = mx(w1, w);
+            };
             for k in 0..3 {
                 let (a, b) = (&tri[k], &tri[(k + 1) % 3]);
                 if a.x >= DELTA {
@@ -356,29 +446,30 @@ impl Grid {
                     add(&c);
                 }
             }
+            if u1 < ur0 || u0 > ur1 {
+                return None;
+            }
+            c0 = self.col(s, fast_atan(mx(u0, ur0)));
+            c1 = self.col(s, fast_atan(mn(u1, ur1)));
         }
-        // Columns.
-        let (ur0, ur1) = s.u_range;
-        if u1 < ur0 || u0 > ur1 {
-            return None;
-        }
-        let (u0, u1) = (u0.max(ur0), u1.min(ur1));
-        let col = |phi: f64| (s.az_c + phi - self.az0) / self.az_step - 0.5;
-        let i0 = ceil_in(col(fast_atan(u0) - PAD), s.cols.0, s.cols.1);
-        let i1 = floor_in(col(fast_atan(u1) + PAD), s.cols.0, s.cols.1);
+        // Columns (the arc tangent is monotonic: the corners' extremes bound the triangle's).
+        let pad = PAD / self.az_step;
+        let i0 = ceil_in(c0 - pad, s.cols.0, s.cols.1);
+        let i1 = floor_in(c1 + pad, s.cols.0, s.cols.1);
         if i0 > i1 {
             return None;
         }
+        let (u0, u1) = (mx(u0, ur0), mn(u1, ur1));
         // Rows: tan(el) = w cos(phi), cos(phi) = 1 / sqrt(1 + u^2) over the columns' u.
         let c_at = |u: f64| 1.0 / (1.0 + u * u).sqrt();
-        let c_min = c_at(u0.abs().max(u1.abs()));
+        let c_min = c_at(mx(u0.abs(), u1.abs()));
         let c_max = if u0 <= 0.0 && u1 >= 0.0 {
             1.0
         } else {
-            c_at(u0.abs().min(u1.abs()))
+            c_at(mn(u0.abs(), u1.abs()))
         };
-        let t0 = (w0 * c_min).min(w0 * c_max);
-        let t1 = (w1 * c_min).max(w1 * c_max);
+        let t0 = mn(w0 * c_min, w0 * c_max);
+        let t1 = mx(w1 * c_min, w1 * c_max);
         let row = |el: f64| (el - self.el0) / self.el_step - 0.5;
         let j0 = ceil_in(row(fast_atan(t0) - PAD), 0, self.n_el - 1);
         let j1 = floor_in(row(fast_atan(t1) + PAD), 0, self.n_el - 1);
