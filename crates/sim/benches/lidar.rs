@@ -1,6 +1,9 @@
-//! Speed of one default LiDAR frame (115,200 rays) and of the ground truth.
+//! Speed of one default LiDAR frame (115,200 rays), of its noise-free ranges by the grid caster
+//! and by one BVH walk per ray, and of the ground truth.
 use criterion::{Criterion, criterion_group, criterion_main};
+use lhd_sim::lidar::Lidar;
 use lhd_sim::{Scenario, ScenarioFile, SimConfig, Simulation};
+use rayon::prelude::*;
 
 fn sim() -> Simulation {
     let config: SimConfig = toml::from_str(include_str!("../../../config/sim.toml")).unwrap();
@@ -19,6 +22,22 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             t = (t + 0.1) % s.duration();
             s.lidar_frame(t)
+        })
+    });
+    // The same noise-free ranges two ways: the scan's grid caster, and one parry-BVH walk per
+    // ray (the caster scans used before), both in parallel.
+    g.bench_function("exact_ranges_grid", |b| b.iter(|| s.lidar_exact(14.0)));
+    g.bench_function("exact_ranges_per_ray_bvh", |b| {
+        let w = s.world_at(14.0);
+        let targets = s.lidar_targets(&w);
+        let prepared = Lidar::prepare(&targets);
+        let wl = s.lidar_in_world(14.0);
+        b.iter(|| {
+            s.lidar()
+                .directions()
+                .par_iter()
+                .map(|d| s.lidar().cast_exact(&wl, d, &prepared))
+                .collect::<Vec<_>>()
         })
     });
     g.bench_function("truth", |b| b.iter(|| s.truth(12.0)));

@@ -389,6 +389,7 @@ impl Lidar {
     ) -> Frame {
         let c = &self.config;
         let (best, label) = self.cast_buffers(lidar_in_world, targets);
+        let no_dust_below = (-c.dust_density * c.dust_max_range).exp() * (1.0 - 1e-9);
         let rows: Vec<(Vec<[f32; 3]>, Vec<Hit>, usize)> = self
             .dirs
             .par_chunks(self.n_az)
@@ -408,8 +409,11 @@ impl Lidar {
                     let surface = h.map(|h| (r, h));
                     let reach = surface.map_or(c.max_range, |(r, _)| r);
                     let mut ret = surface;
-                    if c.dust_density > 0.0 {
-                        // Distance to the first dust particle: exponential with rate dust_density.
+                    // Distance to the first dust particle: exponential with rate dust_density,
+                    // dd = -ln(1 - u) / density. It is beyond dust_max_range whenever 1 - u is
+                    // below exp(-density dust_max_range) (with a margin far above rounding), so
+                    // the logarithm is only taken for the few rays that may see dust.
+                    if c.dust_density > 0.0 && 1.0 - u_dust >= no_dust_below {
                         let dd = -(1.0 - u_dust).ln() / c.dust_density;
                         if dd < reach.min(c.dust_max_range) {
                             ret = Some((dd, Hit::Dust));

@@ -176,9 +176,9 @@ impl Simulation {
             .cast_scan(&(poses.base * self.lidar.mount()), &self.lidar_targets(&w))
     }
 
-    /// The moving and static meshes the rays are cast against (the chassis, rigid with the
-    /// sensor, is cast once at start-up).
-    fn lidar_targets(&self, w: &WorldState) -> [Target<'_>; 5] {
+    /// The moving and static meshes the rays are cast against, nearest first, in the state `w`
+    /// (the chassis, rigid with the sensor, is cast once at start-up and is not among them).
+    pub fn lidar_targets(&self, w: &WorldState) -> [Target<'_>; 5] {
         let poses = self.lhd.poses(&w.machine);
         let id = Isometry3::identity();
         [
