@@ -12,17 +12,18 @@
 //! whole labelling deterministic too.
 //!
 //! Memory is bounded by `O(n)` whatever the density: points are bucketed into cubic cells of
-//! side `eps` (so neighbours lie in the 27 surrounding cells), neighbour counts are accumulated
-//! pair by pair over each cell and its 13 "forward" neighbours, and core points are joined with
-//! a union-find. Cells are sorted by a dense key (radix sort); the neighbour cells of a cell are
-//! found by pointers sweeping the sorted keys, 3 consecutive cells per column. No neighbour list
-//! of points is ever stored (Open3D's DBSCAN stores all of them and runs out
-//! of memory on dense clouds).
+//! side `eps` (so neighbours lie in the 27 surrounding cells) and sorted by cell key; every cell's
+//! forward half-neighbourhood (13 cells) is 5 slices of the sorted points, found by pointers
+//! sweeping the sorted keys. Pass 1 counts neighbourhoods pair by pair over those slices
+//! (branch-free, each pair once); pass 2 visits the same pairs, joins core points with a
+//! union-find and keeps each border point's nearest core neighbour. No neighbour list of points
+//! is ever stored (Open3D's DBSCAN stores all of them and runs out of memory on dense clouds).
+//! Distances are `dist2`'s on coordinates converted to `f64` once.
 
 use serde::Deserialize;
 
+use crate::Point;
 use crate::keys::{self, CellsError};
-use crate::{Point, dist2};
 
 /// Label of a noise point.
 pub const NOISE: i32 = -1;
@@ -209,9 +210,10 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
     }
     let eps2 = eps * eps;
     // Cells slightly larger than eps: two points within eps are then in adjacent cells even
-    // after the rounding of p / cell.
+    // after the rounding of p / cell (relative margin 1e-7, far above the rounding of the
+    // quotients).
     let cell = eps * (1.0 + 1e-7);
-    let grid = keys::cells(points, cell).map_err(|e| match e {
+    let (rel, extent) = cell_coords(points, cell).map_err(|e| match e {
         CellsError::NotRepresentable { index } => DbscanError::NotRepresentable {
             index,
             point: points[index],
@@ -224,142 +226,167 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
     // Dense cell keys with one cell of padding on every side, so that the key of a neighbour
     // cell is `key + delta` (a constant per offset) and never underflows.
     let bits = |e: i64| 64 - ((e + 1) as u64).leading_zeros(); // holds 0..=e+1
-    let (by, bz) = (bits(grid.extent[1]), bits(grid.extent[2]));
-    let total_bits = bits(grid.extent[0]) + by + bz;
+    let (by, bz) = (bits(extent[1]), bits(extent[2]));
+    let total_bits = bits(extent[0]) + by + bz;
     let key_of = |c: [u32; 3]| -> u64 {
         ((c[0] as u64 + 1) << (by + bz)) | ((c[1] as u64 + 1) << bz) | (c[2] as u64 + 1)
     };
     let delta = |dx: i64, dy: i64, dz: i64| -> u64 { ((dx << (by + bz)) + (dy << bz) + dz) as u64 };
-    let keys_in: Vec<u64> = (0..n).map(|i| key_of(grid.rel(i))).collect();
-    // Points sorted by cell (stable radix sort: within a cell, input order).
-    let order = keys::radix_order(&keys_in, total_bits);
-    let sp: Vec<Point> = order.iter().map(|&i| points[i as usize]).collect();
+    // Points sorted by cell (within a cell, by input index): one sort of `key << idx_bits | i`
+    // when it fits a u64 (the input, voxel centroids in index order, is nearly sorted already),
+    // else the radix sort.
+    let idx_bits = 64 - (n as u64).leading_zeros();
+    let order: Vec<u32> = if total_bits + idx_bits <= 64 {
+        let mut packed: Vec<u64> = rel
+            .iter()
+            .enumerate()
+            .map(|(i, &c)| (key_of(c) << idx_bits) | i as u64)
+            .collect();
+        packed.sort_unstable();
+        let mask = (1u64 << idx_bits) - 1;
+        packed.iter().map(|&k| (k & mask) as u32).collect()
+    } else {
+        let keys_in: Vec<u64> = rel.iter().map(|&c| key_of(c)).collect();
+        keys::radix_order(&keys_in, total_bits)
+    };
+    // Coordinates in f64 once (the distances are then `dist2`'s, bit for bit).
+    let sp: Vec<[f64; 3]> = order
+        .iter()
+        .map(|&i| points[i as usize].map(|x| x as f64))
+        .collect();
     let mut start: Vec<u32> = Vec::new();
     let mut cell_key: Vec<u64> = Vec::new();
     for (s, &i) in order.iter().enumerate() {
-        let k = keys_in[i as usize];
+        let k = key_of(rel[i as usize]);
         if cell_key.last() != Some(&k) {
             start.push(s as u32);
             cell_key.push(k);
         }
     }
-    drop(keys_in);
+    drop(rel);
     let ncells = cell_key.len();
     start.push(n as u32);
+    cell_key.push(u64::MAX); // sentinel: stops the sweeps below
+    start.push(n as u32);
 
-    // For every cell and each of the 9 columns (dx, dy) around it, the points of the cells
-    // (x + dx, y + dy, z - 1 ..= z + 1): consecutive cells in key order, so one slice of `sp`.
-    // Found by 9 pointers sweeping forward once over the sorted cells (keys + delta are
-    // increasing): no hashing, no search.
-    let mut cols: Vec<[(u32, u32); 9]> = vec![[(0, 0); 9]; ncells];
-    for (o, col) in (0..9).map(|o| (o, [o as i64 / 3 - 1, o as i64 % 3 - 1])) {
-        let lo_d = delta(col[0], col[1], -1);
-        let hi_d = delta(col[0], col[1], 1);
-        let mut p = 0usize;
+    // The forward half of every cell's neighbourhood, as 5 slices of the sorted points: its own
+    // column's next cell (z + 1), and the columns (0, 1), (1, -1), (1, 0), (1, 1), each the cells
+    // z - 1 ..= z + 1 (consecutive in key order). The columns are found by two pointers per
+    // offset sweeping forward once over the sorted keys (`key + delta` increases with the key).
+    let mut fwd: Vec<[(u32, u32); 5]> = vec![[(0, 0); 5]; ncells];
+    for c in 0..ncells {
+        let own_end = if cell_key[c + 1] == cell_key[c] + 1 {
+            start[c + 2]
+        } else {
+            start[c + 1]
+        };
+        fwd[c][0] = (start[c + 1], own_end);
+    }
+    for (o, (dx, dy)) in [(0, 1), (1, -1), (1, 0), (1, 1)].into_iter().enumerate() {
+        let lo_d = delta(dx, dy, -1);
+        let hi_d = delta(dx, dy, 1);
+        let (mut p, mut e) = (0usize, 0usize);
         for c in 0..ncells {
             let lo = cell_key[c].wrapping_add(lo_d);
             let hi = cell_key[c].wrapping_add(hi_d);
-            while p < ncells && cell_key[p] < lo {
+            while cell_key[p] < lo {
                 p += 1;
             }
-            let mut e = p;
-            while e < ncells && cell_key[e] <= hi {
+            e = e.max(p);
+            while cell_key[e] <= hi {
                 e += 1;
             }
-            cols[c][o] = (start[p], start[e]);
+            fwd[c][o + 1] = (start[p], start[e]);
         }
     }
     let range = |c: usize| start[c] as usize..start[c + 1] as usize;
-    // The forward half of a cell's neighbourhood: the columns (0, 1), (1, -1), (1, 0), (1, 1)
-    // whole, and in its own column the cells after it.
-    let forward = |c: usize| {
-        let own = (start[c + 1], cols[c][4].1);
-        [own, cols[c][5], cols[c][6], cols[c][7], cols[c][8]]
-            .into_iter()
-            .map(|(a, b)| a as usize..b as usize)
-    };
 
-    // Pass 1: neighbourhood sizes, each pair once.
+    // Pass 1: neighbourhood sizes, each pair once. Branch-free: a mispredicted branch per pair
+    // cost more than the distance itself.
     let mut count = vec![1u32; n];
-    for c in 0..ncells {
+    for (c, cols) in fwd.iter().enumerate() {
         let r = range(c);
-        // Branch-free: a mispredicted branch per pair cost more than the distance itself.
         for i in r.clone() {
-            for j in i + 1..r.end {
-                let w = (dist2(&sp[i], &sp[j]) <= eps2) as u32;
-                count[i] += w;
-                count[j] += w;
-            }
-        }
-        for r2 in forward(c) {
-            for i in r.clone() {
-                let mut ci = 0;
-                for j in r2.clone() {
-                    let w = (dist2(&sp[i], &sp[j]) <= eps2) as u32;
-                    ci += w;
-                    count[j] += w;
+            let pi = sp[i];
+            let mut acc = 0u32;
+            let own = (i as u32 + 1, r.end as u32);
+            for &(a, b) in std::iter::once(&own).chain(cols) {
+                let (a, b) = (a as usize, b as usize);
+                for (q, k) in sp[a..b].iter().zip(&mut count[a..b]) {
+                    let w = (d2(&pi, q) <= eps2) as u32;
+                    acc += w;
+                    *k += w;
                 }
-                count[i] += ci;
             }
+            count[i] += acc;
         }
     }
     let min_pts = params.min_pts.min(u32::MAX as usize) as u32;
     let core: Vec<bool> = count.iter().map(|&k| k >= min_pts).collect();
     drop(count);
 
-    // Pass 2: join core points within eps.
+    // Pass 2, over the same pairs: core points within eps are joined (union-find), and a border
+    // point keeps its nearest core neighbour (ties: the lower input index).
     let mut parent: Vec<u32> = (0..n as u32).collect();
-    for c in 0..ncells {
+    let mut best: Vec<(f64, u32)> = vec![(f64::INFINITY, u32::MAX); n];
+    for (c, cols) in fwd.iter().enumerate() {
         let r = range(c);
         for i in r.clone() {
-            if !core[i] {
-                continue;
-            }
-            // Most core neighbours are already in i's set after a few unions: test the roots
-            // first (a well-predicted branch), the distance only for pairs that would join.
-            let mut ri = find(&mut parent, i as u32);
-            for r2 in std::iter::once(i + 1..r.end).chain(forward(c)) {
-                for j in r2 {
-                    if !core[j] {
-                        continue;
+            let pi = sp[i];
+            // i's root, kept current as it joins others (most neighbours are already in its set).
+            let mut ri = if core[i] {
+                find(&mut parent, i as u32)
+            } else {
+                0
+            };
+            let own = (i as u32 + 1, r.end as u32);
+            for &(a, b) in std::iter::once(&own).chain(cols) {
+                // The neighbours within eps as a bit mask (branch-free), then only those.
+                let mut base = a as usize;
+                while base < b as usize {
+                    let end = (b as usize).min(base + 64);
+                    let mut mask = 0u64;
+                    for (t, q) in sp[base..end].iter().enumerate() {
+                        mask |= ((d2(&pi, q) <= eps2) as u64) << t;
                     }
-                    let rj = find(&mut parent, j as u32);
-                    if rj != ri && dist2(&sp[i], &sp[j]) <= eps2 {
-                        let lo = ri.min(rj);
-                        parent[ri.max(rj) as usize] = lo;
-                        ri = lo;
+                    while mask != 0 {
+                        let j = base + mask.trailing_zeros() as usize;
+                        mask &= mask - 1;
+                        match (core[i], core[j]) {
+                            (true, true) => {
+                                let rj = find(&mut parent, j as u32);
+                                if rj != ri {
+                                    let lo = ri.min(rj);
+                                    parent[ri.max(rj) as usize] = lo;
+                                    ri = lo;
+                                }
+                            }
+                            (true, false) => offer(&mut best[j], d2(&pi, &sp[j]), order[i]),
+                            (false, true) => offer(&mut best[i], d2(&pi, &sp[j]), order[j]),
+                            (false, false) => {}
+                        }
                     }
+                    base = end;
                 }
             }
         }
     }
-
-    // Pass 3: border points join their nearest core neighbour; raw label = root (sorted index).
     let mut raw = vec![-1i64; n];
-    for (c, col) in cols.iter().enumerate() {
-        for i in range(c) {
-            if core[i] {
-                raw[order[i] as usize] = find(&mut parent, i as u32) as i64;
-                continue;
-            }
-            let mut best: Option<(f64, u32, usize)> = None; // (d2, original index, sorted index)
-            for &(a, b) in col {
-                for j in a as usize..b as usize {
-                    if !core[j] {
-                        continue;
-                    }
-                    let d = dist2(&sp[i], &sp[j]);
-                    if d <= eps2 {
-                        let cand = (d, order[j], j);
-                        if best.is_none_or(|b| (cand.0, cand.1) < (b.0, b.1)) {
-                            best = Some(cand);
-                        }
-                    }
-                }
-            }
-            if let Some((_, _, j)) = best {
-                raw[order[i] as usize] = find(&mut parent, j as u32) as i64;
-            }
+    // Sorted index of each input index, for the border points' core neighbours.
+    let mut pos = vec![0u32; n];
+    for (s, &i) in order.iter().enumerate() {
+        pos[i as usize] = s as u32;
+    }
+    for s in 0..n {
+        let root = if core[s] {
+            Some(s as u32)
+        } else if best[s].1 != u32::MAX {
+            Some(pos[best[s].1 as usize])
+        } else {
+            None
+        };
+        if let Some(j) = root {
+            raw[order[s] as usize] = find(&mut parent, j) as i64;
         }
     }
     let mut core_orig = vec![false; n];
@@ -367,21 +394,76 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
         core_orig[i as usize] = core[s];
     }
     // Peak working set, counted generously (everything as if alive at once).
-    let work_bytes = n * 24 // absolute cells inside keys::cells
-        + n * 8 // dense keys
-        + n * 32 // radix sort buffers
+    let work_bytes = n * 12 // cell coordinates
+        + n * 8 // packed sort keys
         + order.capacity() * 4
-        + sp.capacity() * 12
+        + sp.capacity() * 24
         + start.capacity() * 4
         + cell_key.capacity() * 8
-        + cols.capacity() * 72
+        + fwd.capacity() * 40
         + n * 4 // counts
         + parent.capacity() * 4
         + core.capacity()
+        + best.capacity() * 16
+        + pos.capacity() * 4
         + raw.capacity() * 8;
     let mut out = Clustering::from_raw(&raw, core_orig);
     out.work_bytes = work_bytes;
     Ok(out)
+}
+
+/// `dist2` of two points already in `f64` (the same operations in the same order).
+#[inline(always)]
+fn d2(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    let (x, y, z) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+    x * x + y * y + z * z
+}
+
+/// A border point's candidate core neighbour: keep the nearer, then the lower input index.
+#[inline]
+fn offer(best: &mut (f64, u32), d: f64, j: u32) {
+    if (d, j) < *best {
+        *best = (d, j);
+    }
+}
+
+/// Cell coordinates of every point relative to the minimum cell, and the extent per axis.
+/// Fast path: quotients by multiplication, floored through the `1.5 * 2^52` addition, for
+/// clouds whose quotients are all below `2^20` (no exact floor is needed here, only a
+/// consistent one: the cell's margin covers the rounding). Otherwise the general
+/// [`keys::cells`], which reports the errors.
+fn cell_coords(points: &[Point], cell: f64) -> Result<(Vec<[u32; 3]>, [i64; 3]), CellsError> {
+    const LIMIT: f64 = (1u64 << 20) as f64;
+    const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52
+    let inv = 1.0 / cell;
+    let mut ok = true;
+    let mut abs: Vec<[i32; 3]> = Vec::with_capacity(points.len());
+    let mut lo = [i32::MAX; 3];
+    let mut hi = [i32::MIN; 3];
+    for p in points {
+        let mut c = [0i32; 3];
+        for k in 0..3 {
+            let q = p[k] as f64 * inv;
+            ok &= q.abs() < LIMIT; // false for NaN
+            let y = q + MAGIC;
+            let r = y - MAGIC;
+            let n = (y.to_bits() as i64).wrapping_sub(MAGIC.to_bits() as i64) as i32;
+            c[k] = n.wrapping_sub((q < r) as i32);
+            lo[k] = lo[k].min(c[k]);
+            hi[k] = hi[k].max(c[k]);
+        }
+        abs.push(c);
+    }
+    if !ok {
+        let g = keys::cells(points, cell)?;
+        let rel = (0..points.len()).map(|i| g.rel(i)).collect();
+        return Ok((rel, g.extent));
+    }
+    let rel = abs
+        .iter()
+        .map(|c| [0, 1, 2].map(|k| (c[k] - lo[k]) as u32))
+        .collect();
+    Ok((rel, [0, 1, 2].map(|k| (hi[k] - lo[k]) as i64 + 1)))
 }
 
 #[cfg(test)]
