@@ -2,10 +2,11 @@
 //!
 //! Every ray of a scan starts at the optical centre and the rays form a regular azimuth x
 //! elevation grid, so instead of walking a BVH once per ray (about 0.7 µs per ray against the
-//! 200,000-triangle drift, most of it in cache-missing f64 node tests), each triangle within
-//! range is projected once into the grid and tested, with the same two-sided Moller-Trumbore
-//! test, against exactly the rays whose directions can meet it: those inside the bounding box of
-//! its central (gnomonic) projection. A ray-triangle pair outside that box cannot intersect, so
+//! 169,000-triangle default drift, most of it in cache-missing f64 node tests), each triangle
+//! within range is projected once into the grid and tested, with the same two-sided
+//! Moller-Trumbore test, against the rays whose directions can meet it: those inside the bounding
+//! box of its central (gnomonic) projection. Triangles whose three corners are behind the sensor
+//! or outside one of the four planes that enclose a sector's rays are dropped before that. A ray-triangle pair outside that box cannot intersect, so
 //! the result is the nearest hit of every ray, as a per-ray BVH cast finds it (test:
 //! `grid_caster_agrees_with_parry_on_random_rays`).
 //!
@@ -215,9 +216,9 @@ impl Grid {
         }
     }
 
-    /// Nearest hit of every ray (row-major), starting from `init` (range and label per ray; a
-    /// ray keeps its initial value unless a strictly nearer surface is found). `max_range`
-    /// bounds the search: surfaces farther than it are culled.
+    /// Nearest hit of every ray (row-major) among `targets`, into `best` and `label`: they come in
+    /// holding each ray's current range (e.g. `max_range`) and label, and a ray's entry is
+    /// replaced only by a strictly nearer surface. Triangles farther than `max_range` are culled.
     pub(crate) fn cast(
         &self,
         lidar_in_world: &Isometry3<f64>,
