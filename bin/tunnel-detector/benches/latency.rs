@@ -1,0 +1,414 @@
+//! Latency of the tunnel detector over multicast (issue 6): from the publication of a LiDAR
+//! frame to the publication of its status, with the simulated LiDAR publisher at its rate.
+//!
+//! Starts the release `tunnel-detector` (this package's binary), `angle-publisher` (kinematic
+//! mode only) and `lidar-publisher` (default scan, `lidar.rate_hz` = 10 Hz) on a private
+//! multicast port (`lcm::udpm::test_url()`), listens to `LIDAR_POINTS` and `TUNNEL_COLLISION`,
+//! and matches each status to its frame (`collision_status_t.source_utime` = the frame's
+//! `utime`). A frame's publication instant is its arrival at this listener, a status's its
+//! arrival here too: both on the same clock and the same path. After a warm-up it measures for
+//! `--seconds` (default 30) and prints frames, statuses, the latency percentiles, frames without
+//! a status, and the publisher's achieved rate and skipped scans. It measures; it asserts
+//! nothing about time.
+//!
+//! ```text
+//! cargo build --release -p lidar-publisher -p angle-publisher
+//! cargo bench -p tunnel-detector --bench latency -- [--seconds 30] [--mode kinematic|paper] [--warmup 3]
+//! ```
+
+use std::cell::RefCell;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::rc::Rc;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use lcm::{Lcm, Message};
+use lhd_msgs::CollisionStatus;
+use lhd_msgs::channels::{LIDAR_POINTS, TUNNEL_COLLISION};
+
+const HELP: &str = "\
+latency: publication of a LiDAR frame to publication of its tunnel status, over multicast
+
+options:
+  --seconds S       measuring time after the warm-up (default 30)
+  --warmup S        frames of the first S seconds are not counted (default 3)
+  --mode M          kinematic (default; starts angle-publisher too) or paper
+  --help            this text
+
+Needs the release publishers: cargo build --release -p lidar-publisher -p angle-publisher";
+
+struct Args {
+    seconds: f64,
+    warmup: f64,
+    mode: String,
+}
+
+fn parse_args() -> Result<Args, String> {
+    let mut a = Args {
+        seconds: 30.0,
+        warmup: 3.0,
+        mode: "kinematic".into(),
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(arg) = it.next() {
+        let mut value = |name: &str| it.next().ok_or(format!("{name} needs a value"));
+        match arg.as_str() {
+            "--bench" => {} // passed by `cargo bench`
+            "--seconds" => a.seconds = num(&value("--seconds")?)?,
+            "--warmup" => a.warmup = num(&value("--warmup")?)?,
+            "--mode" => a.mode = value("--mode")?,
+            "--help" | "-h" => {
+                println!("{HELP}");
+                std::process::exit(0);
+            }
+            other => return Err(format!("unknown argument {other:?}\n\n{HELP}")),
+        }
+    }
+    if a.mode != "kinematic" && a.mode != "paper" {
+        return Err(format!(
+            "--mode must be kinematic or paper, not {:?}",
+            a.mode
+        ));
+    }
+    Ok(a)
+}
+
+fn num(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        _ => Err(format!("not a duration in seconds: {s:?}")),
+    }
+}
+
+/// A release binary of the workspace, next to this package's `tunnel-detector`.
+fn bin(name: &str) -> Result<PathBuf, String> {
+    let det = Path::new(env!("CARGO_BIN_EXE_tunnel-detector"));
+    if name == "tunnel-detector" {
+        return Ok(det.to_path_buf());
+    }
+    let p = det.with_file_name(name);
+    if p.exists() {
+        Ok(p)
+    } else {
+        Err(format!(
+            "{} not built: run `cargo build --release -p {name}` first",
+            p.display()
+        ))
+    }
+}
+
+/// Child processes, stopped (SIGTERM, then SIGKILL) when dropped, also on a panic.
+struct Procs(Vec<(String, Child, PathBuf)>);
+
+impl Procs {
+    fn spawn(&mut self, name: &str, args: &[&str], dir: &Path) -> Result<(), String> {
+        let log = dir.join(format!("{name}.stderr"));
+        let file = std::fs::File::create(&log).map_err(|e| format!("{}: {e}", log.display()))?;
+        let child = Command::new(bin(name)?)
+            .args(args)
+            .stdout(Stdio::null())
+            .stderr(file)
+            .spawn()
+            .map_err(|e| format!("cannot start {name}: {e}"))?;
+        self.0.push((name.to_owned(), child, log));
+        Ok(())
+    }
+
+    fn stop(&mut self, name: &str) {
+        if let Some(i) = self.0.iter().position(|p| p.0 == name) {
+            let (n, mut c, log) = self.0.remove(i);
+            stop_child(&n, &mut c, &log);
+        }
+    }
+
+    fn check_running(&mut self) -> Result<(), String> {
+        for (name, c, log) in &mut self.0 {
+            if let Ok(Some(st)) = c.try_wait() {
+                return Err(format!("{name} exited ({st}): {}", tail(log)));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Procs {
+    fn drop(&mut self) {
+        while let Some((n, mut c, log)) = self.0.pop() {
+            stop_child(&n, &mut c, &log);
+        }
+    }
+}
+
+fn stop_child(name: &str, c: &mut Child, log: &Path) {
+    let _ = Command::new("kill")
+        .args(["-TERM", &c.id().to_string()])
+        .status();
+    let t = Instant::now();
+    while t.elapsed() < Duration::from_secs(5) {
+        if let Ok(Some(_)) = c.try_wait() {
+            let last = tail(log);
+            if !last.is_empty() {
+                println!("{name}: {last}");
+            }
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = c.kill();
+    let _ = c.wait();
+    println!("{name}: killed after 5 s without exiting on SIGTERM");
+}
+
+/// The last line of a log file.
+fn tail(log: &Path) -> String {
+    std::fs::read_to_string(log)
+        .unwrap_or_default()
+        .lines()
+        .last()
+        .unwrap_or("")
+        .to_owned()
+}
+
+fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "?".into())
+}
+
+fn now_utime() -> i64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_micros() as i64)
+}
+
+#[derive(Default)]
+struct Seen {
+    /// (utime, seq, arrival, arrival wall clock - utime in µs) of every frame.
+    frames: Vec<(i64, i64, Instant, i64)>,
+    /// (source_utime, state, arrival) of every status.
+    statuses: Vec<(i64, i8, Instant)>,
+    undecodable: usize,
+    heartbeats: usize,
+}
+
+/// `p`-th percentile (nearest rank) of sorted values.
+fn percentile(sorted: &[Duration], p: f64) -> Duration {
+    let k = ((p / 100.0) * sorted.len() as f64).ceil() as usize;
+    sorted[k.clamp(1, sorted.len()) - 1]
+}
+
+fn ms(d: Duration) -> String {
+    format!("{:.2} ms", d.as_secs_f64() * 1e3)
+}
+
+fn run(args: &Args) -> Result<(), String> {
+    let url = lcm::udpm::test_url();
+    let dir = std::env::temp_dir().join(format!("lhd-latency-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let lcm = Lcm::new(Some(&url)).map_err(|e| format!("LCM {url}: {e}"))?;
+    let seen = Rc::new(RefCell::new(Seen::default()));
+    let s = seen.clone();
+    let frames = lcm
+        .subscribe(LIDAR_POINTS, move |m| {
+            let at = Instant::now();
+            let wall = now_utime();
+            // utime and seq are the first fields after the 8-byte fingerprint: read them without
+            // decoding the 1.3 MB message, so a status arriving meanwhile is not delayed.
+            let field = |k: usize| {
+                m.data
+                    .get(8 + 8 * k..16 + 8 * k)
+                    .and_then(|b| b.try_into().ok())
+                    .map(i64::from_be_bytes)
+            };
+            let mut s = s.borrow_mut();
+            match (field(0), field(1)) {
+                (Some(utime), Some(seq)) => s.frames.push((utime, seq, at, wall - utime)),
+                _ => s.undecodable += 1,
+            }
+        })
+        .map_err(|e| e.to_string())?;
+    frames.set_queue_capacity(100).map_err(|e| e.to_string())?;
+    let s = seen.clone();
+    let _statuses = lcm
+        .subscribe(TUNNEL_COLLISION, move |m| {
+            let at = Instant::now();
+            let mut s = s.borrow_mut();
+            match CollisionStatus::decode(m.data) {
+                Ok(st) => s.statuses.push((st.source_utime, st.state, at)),
+                Err(_) => s.undecodable += 1,
+            }
+        })
+        .map_err(|e| e.to_string())?;
+    let s = seen.clone();
+    let _hb = lcm
+        .subscribe("HEARTBEAT_TUNNEL_DETECTOR", move |_| {
+            s.borrow_mut().heartbeats += 1
+        })
+        .map_err(|e| e.to_string())?;
+
+    println!(
+        "latency bench: mode {}, url {url}, warm-up {} s, measuring {} s; load average {}",
+        args.mode,
+        args.warmup,
+        args.seconds,
+        load_average()
+    );
+    let mut procs = Procs(Vec::new());
+    let mode = format!("tunnel.mode={}", args.mode);
+    procs.spawn(
+        "tunnel-detector",
+        &["--lcm-url", &url, "--set", &mode],
+        &dir,
+    )?;
+    let t = Instant::now();
+    while seen.borrow().heartbeats == 0 {
+        procs.check_running()?;
+        if t.elapsed() > Duration::from_secs(30) {
+            return Err("no heartbeat from tunnel-detector within 30 s".into());
+        }
+        lcm.handle_timeout(Duration::from_millis(50))
+            .map_err(|e| e.to_string())?;
+    }
+    if args.mode == "kinematic" {
+        procs.spawn("angle-publisher", &["--lcm-url", &url], &dir)?;
+    }
+    procs.spawn("lidar-publisher", &["--lcm-url", &url], &dir)?;
+
+    let start = Instant::now();
+    let measure_from = start + Duration::from_secs_f64(args.warmup);
+    let measure_to = measure_from + Duration::from_secs_f64(args.seconds);
+    let mut last_check = Instant::now();
+    while Instant::now() < measure_to {
+        lcm.handle_timeout(Duration::from_millis(50))
+            .map_err(|e| e.to_string())?;
+        if last_check.elapsed() > Duration::from_secs(1) {
+            procs.check_running()?;
+            last_check = Instant::now();
+        }
+    }
+    let load_end = load_average();
+    // The publisher stops; the last frames' statuses may still come.
+    procs.stop("lidar-publisher");
+    let drain = Instant::now();
+    while drain.elapsed() < Duration::from_millis(500) {
+        lcm.handle_timeout(Duration::from_millis(50))
+            .map_err(|e| e.to_string())?;
+    }
+    procs.stop("angle-publisher");
+    procs.stop("tunnel-detector");
+
+    let seen = seen.borrow();
+    let window: Vec<_> = seen
+        .frames
+        .iter()
+        .filter(|f| f.2 >= measure_from && f.2 < measure_to)
+        .collect();
+    let status_of: HashMap<i64, (i8, Instant)> = seen
+        .statuses
+        .iter()
+        .filter(|s| s.0 != 0)
+        .map(|s| (s.0, (s.1, s.2)))
+        .collect();
+    let mut lat = Vec::new();
+    let mut missed = 0usize;
+    let mut early = 0usize;
+    let mut states: HashMap<i8, usize> = HashMap::new();
+    for f in &window {
+        match status_of.get(&f.0) {
+            Some(&(state, at)) => {
+                *states.entry(state).or_default() += 1;
+                if at < f.2 {
+                    early += 1;
+                }
+                lat.push(at.saturating_duration_since(f.2));
+            }
+            None => missed += 1,
+        }
+    }
+    lat.sort();
+    let n = window.len();
+    let span = match (window.first(), window.last()) {
+        (Some(a), Some(b)) if n > 1 => b.2.duration_since(a.2).as_secs_f64(),
+        _ => 0.0,
+    };
+    let rate = if span > 0.0 {
+        (n - 1) as f64 / span
+    } else {
+        0.0
+    };
+    let seq_gaps: i64 = window
+        .windows(2)
+        .map(|w| (w[1].1 - w[0].1 - 1).max(0))
+        .sum();
+    let mut lateness: Vec<i64> = window.iter().map(|f| f.3).collect();
+    lateness.sort();
+    let statuses_in_window = seen
+        .statuses
+        .iter()
+        .filter(|s| s.2 >= measure_from && s.2 < measure_to + Duration::from_millis(500))
+        .count();
+    let fault_no_frame = seen
+        .statuses
+        .iter()
+        .filter(|s| s.0 == 0 && s.2 >= measure_from && s.2 < measure_to)
+        .count();
+
+    println!("frames received in the window: {n} ({rate:.2} Hz)");
+    println!(
+        "publisher seq gaps (scans skipped or lost): {seq_gaps}; frame arrival minus its utime: median {} µs, max {} µs",
+        lateness.get(lateness.len() / 2).copied().unwrap_or(0),
+        lateness.last().copied().unwrap_or(0)
+    );
+    println!(
+        "statuses: {statuses_in_window} (states of matched ones: {})",
+        [
+            (CollisionStatus::CLEAR, "CLEAR"),
+            (CollisionStatus::WARNING, "WARNING"),
+            (CollisionStatus::COLLISION, "COLLISION"),
+            (CollisionStatus::FAULT, "FAULT"),
+        ]
+        .iter()
+        .map(|(k, name)| format!("{name} {}", states.get(k).copied().unwrap_or(0)))
+        .collect::<Vec<_>>()
+        .join(", ")
+    );
+    println!(
+        "frames without a status: {missed}; statuses without a frame (FAULT while silent): {fault_no_frame}; undecodable: {}",
+        seen.undecodable
+    );
+    if lat.is_empty() {
+        println!("no frame was matched to a status: no latency");
+    } else {
+        println!(
+            "latency frame -> status ({} frames): p50 {}, p90 {}, p99 {}, max {}{}",
+            lat.len(),
+            ms(percentile(&lat, 50.0)),
+            ms(percentile(&lat, 90.0)),
+            ms(percentile(&lat, 99.0)),
+            ms(*lat.last().unwrap_or(&Duration::ZERO)),
+            if early > 0 {
+                format!(" ({early} statuses arrived before their frame here: counted as 0)")
+            } else {
+                String::new()
+            }
+        );
+    }
+    println!("load average at the end: {load_end}");
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
+
+fn main() {
+    let args = match parse_args() {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("latency: {e}");
+            std::process::exit(2);
+        }
+    };
+    if let Err(e) = run(&args) {
+        eprintln!("latency: error: {e}");
+        std::process::exit(1);
+    }
+}
