@@ -282,6 +282,43 @@ fn grid_caster_agrees_with_parry_on_random_rays() {
 }
 
 #[test]
+fn grid_caster_matches_the_per_ray_bvh_cast_on_every_ray_of_default_frames() {
+    let config = default_config();
+    let sim = Simulation::new(config.clone(), shipped(&config, "truck_loading"), 1).unwrap();
+    let max = config.lidar.max_range;
+    let mut hits = 0;
+    for t in [5.0, 14.0] {
+        let grid = sim.lidar_exact(t);
+        let w = sim.world_at(t);
+        let targets = sim.lidar_targets(&w);
+        let prepared = Lidar::prepare(&targets);
+        let wl = sim.lidar_in_world(t);
+        let base_inv = sim.lhd_poses(t).base.inverse();
+        let o_b = base_inv * Point3::from(wl.translation.vector);
+        for (k, d) in sim.lidar().directions().iter().enumerate() {
+            let mut want = sim.lidar().cast_exact(&wl, d, &prepared);
+            // The chassis, cast in the base frame as the sensor's rigid bodies are.
+            let d_b = base_inv.rotation * (wl.rotation * d);
+            if let Some(r) = cast_ray_mesh(&sim.lhd().chassis, &o_b, &d_b, max)
+                && want.is_none_or(|(x, _)| r <= x)
+            {
+                want = Some((r, Hit::Chassis));
+            }
+            match (grid[k], want) {
+                (Some((r, h)), Some((rr, hh))) => {
+                    assert!((r - rr).abs() < 1e-9, "t={t} ray {k}: {r} vs {rr}");
+                    assert_eq!(h, hh, "t={t} ray {k}");
+                    hits += 1;
+                }
+                (None, None) => {}
+                (a, b) => panic!("t={t} ray {k}: grid {a:?}, per ray {b:?}"),
+            }
+        }
+    }
+    assert!(hits > sim.lidar().num_rays(), "{hits} hits in two frames");
+}
+
+#[test]
 fn a_noise_free_scan_puts_every_return_on_the_surface_it_hit() {
     let mut config = default_config();
     coarse_clean(&mut config);
