@@ -18,6 +18,7 @@ pub mod filter;
 pub mod naive;
 pub mod nearest;
 pub mod reference;
+pub mod refine;
 pub mod synthetic;
 pub mod voxel;
 

@@ -195,6 +195,43 @@ impl NearestIndex {
         })
     }
 
+    /// Calls `f(index, squared distance)` for every indexed point within distance `r`
+    /// (inclusive) of `q`, in no particular order. Nothing for a non-finite `q` or a negative or
+    /// NaN `r`.
+    pub fn for_each_within(&self, q: &Point, r: f64, mut f: impl FnMut(usize, f64)) {
+        if self.points.is_empty() || !q.iter().all(|c| c.is_finite()) || r.is_nan() || r < 0.0 {
+            return;
+        }
+        let h = self.h;
+        let r2 = r * r;
+        // The cell range a hair wider than r: rounding never hides a point at distance r.
+        let rr = r * (1.0 + 1e-9) + 1e-12;
+        let lo = [0, 1, 2].map(|k| {
+            (((q[k] as f64 - rr - self.origin[k]) / h).floor())
+                .clamp(0.0, (self.dims[k] - 1) as f64) as i64
+        });
+        let hi = [0, 1, 2].map(|k| {
+            (((q[k] as f64 + rr - self.origin[k]) / h).floor())
+                .clamp(-1.0, (self.dims[k] - 1) as f64) as i64
+        });
+        for x in lo[0]..=hi[0] {
+            for y in lo[1]..=hi[1] {
+                if lo[2] > hi[2] {
+                    continue;
+                }
+                let column = (x * self.dims[1] + y) * self.dims[2];
+                let a = self.offsets[(column + lo[2]) as usize] as usize;
+                let b = self.offsets[(column + hi[2] + 1) as usize] as usize;
+                for (s, p) in self.points[a..b].iter().enumerate() {
+                    let d2 = dist2(q, p);
+                    if d2 <= r2 {
+                        f(self.ids[a + s] as usize, d2);
+                    }
+                }
+            }
+        }
+    }
+
     /// Heap bytes.
     pub fn heap_bytes(&self) -> usize {
         self.offsets.capacity() * 4 + self.points.capacity() * 12 + self.ids.capacity() * 4

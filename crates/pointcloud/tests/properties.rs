@@ -168,6 +168,26 @@ proptest! {
     }
 
     #[test]
+    fn for_each_within_matches_brute_force(
+        pts in cloud(),
+        q in prop::array::uniform3(-3.0f32..3.0),
+        r in prop_oneof![Just(f64::INFINITY), 0.0f64..2.0],
+        cell in prop_oneof![Just(0.25), 0.01f64..1.0],
+    ) {
+        let idx = NearestIndex::with_cell(&pts, cell);
+        let mut got = Vec::new();
+        idx.for_each_within(&q, r, |i, d2| got.push((i, d2)));
+        got.sort_by_key(|g| g.0);
+        let want: Vec<(usize, f64)> = pts
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (i, dist2(&q, p)))
+            .filter(|&(_, d2)| d2 <= r * r)
+            .collect();
+        prop_assert_eq!(got, want);
+    }
+
+    #[test]
     fn closest_pair_matches_reference(a in cloud(), b in cloud()) {
         let fast = closest_pair(&a, &b);
         let slow = reference::closest_pair(&a, &b);
@@ -182,6 +202,98 @@ proptest! {
             (f, s) => prop_assert!(false, "fast {:?} vs reference {:?}", f, s),
         }
     }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(300))]
+
+    #[test]
+    fn closest_original_pair_matches_brute_force(
+        pts in voxel_cloud(),
+        leaf in prop_oneof![Just(0.1), 0.02f64..0.4],
+        split in any::<u64>(),
+        seeded in any::<bool>(),
+    ) {
+        let g = voxel_grid(&pts, leaf).unwrap();
+        // Voxels to a or b by a hash of their index (b the larger share, like the tunnel).
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for v in 0..g.len() {
+            let h = (v as u64 ^ split).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 60;
+            if h < 5 { a.push(v) } else { b.push(v) }
+        }
+        let members = g.members();
+        let originals = |ids: &[usize]| -> Vec<usize> {
+            ids.iter().flat_map(|&v| members.of(v).iter().map(|&i| i as usize)).collect()
+        };
+        let (oa, ob) = (originals(&a), originals(&b));
+        let bc: Vec<Point> = b.iter().map(|&v| g.centroids[v]).collect();
+        let ac: Vec<Point> = a.iter().map(|&v| g.centroids[v]).collect();
+        let idx = NearestIndex::new(&bc);
+        let seed = if seeded {
+            lhd_pointcloud::nearest::closest_pair_indexed(&ac, &idx).map(|p| (p.query_index, p.target_index))
+        } else {
+            None
+        };
+        let got = lhd_pointcloud::refine::closest_original_pair(&g, &members, &pts, &a, &b, &idx, seed);
+        let pa: Vec<Point> = oa.iter().map(|&i| pts[i]).collect();
+        let pb: Vec<Point> = ob.iter().map(|&i| pts[i]).collect();
+        match (got, reference::closest_pair(&pa, &pb)) {
+            (None, None) => {}
+            (Some(p), Some((d, _, _))) => {
+                prop_assert_eq!(p.distance, d);
+                prop_assert!(oa.contains(&p.a_index) && ob.contains(&p.b_index));
+                prop_assert_eq!(dist2(&pts[p.a_index], &pts[p.b_index]).sqrt(), d);
+                prop_assert_eq!((p.a, p.b), (pts[p.a_index], pts[p.b_index]));
+            }
+            (g, r) => prop_assert!(false, "fast {:?} vs brute force {:?}", g, r),
+        }
+    }
+}
+
+#[test]
+fn closest_original_pair_on_a_lidar_frame_matches_brute_force() {
+    // The analytic drift with the bucket 5 cm from the wall: the detector's refinement case.
+    let pts = lhd_pointcloud::synthetic::Scene::drift_with_bucket(0.05)
+        .scan(&lhd_pointcloud::synthetic::Lidar::default(), 5)
+        .points;
+    let f = lhd_pointcloud::range_filter(&pts, 7.0).unwrap().points;
+    let g = voxel_grid(&f, 0.1).unwrap();
+    let c = dbscan(&g.centroids, &DbscanParams::default()).unwrap();
+    assert!(c.num_clusters() >= 2);
+    let ids = |k: i32| -> Vec<usize> { (0..g.len()).filter(|&v| c.labels()[v] == k).collect() };
+    let (tunnel, bucket) = (ids(0), ids(1));
+    let tc: Vec<Point> = tunnel.iter().map(|&v| g.centroids[v]).collect();
+    let bc: Vec<Point> = bucket.iter().map(|&v| g.centroids[v]).collect();
+    let idx = NearestIndex::new(&tc);
+    let vp = lhd_pointcloud::nearest::closest_pair_indexed(&bc, &idx).unwrap();
+    let m = g.members();
+    let p = lhd_pointcloud::refine::closest_original_pair(
+        &g,
+        &m,
+        &f,
+        &bucket,
+        &tunnel,
+        &idx,
+        Some((vp.query_index, vp.target_index)),
+    )
+    .unwrap();
+    let orig = |ids: &[usize]| -> Vec<Point> {
+        ids.iter()
+            .flat_map(|&v| m.of(v).iter().map(|&i| f[i as usize]))
+            .collect()
+    };
+    let (d, _, _) = reference::closest_pair(&orig(&bucket), &orig(&tunnel)).unwrap();
+    assert_eq!(p.distance, d);
+    assert!(
+        p.distance < vp.distance,
+        "{} vs voxel level {}",
+        p.distance,
+        vp.distance
+    );
+    eprintln!(
+        "refined {:.4} m (voxel level {:.4} m): {} voxel pairs, {} point pairs",
+        p.distance, vp.distance, p.voxel_pairs, p.point_pairs
+    );
 }
 
 #[test]
