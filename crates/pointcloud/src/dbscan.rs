@@ -12,13 +12,15 @@
 //! whole labelling deterministic too.
 //!
 //! Memory is bounded by `O(n)` whatever the density: points are bucketed into cubic cells of
-//! side `eps` (so neighbours lie in the 27 surrounding cells) and sorted by cell key; every cell's
-//! forward half-neighbourhood (13 cells) is 5 slices of the sorted points, found by pointers
-//! sweeping the sorted keys. Pass 1 counts neighbourhoods pair by pair over those slices
-//! (branch-free, each pair once); pass 2 visits the same pairs, joins core points with a
-//! union-find and keeps each border point's nearest core neighbour. No neighbour list of points
-//! is ever stored (Open3D's DBSCAN stores all of them and runs out of memory on dense clouds).
-//! Distances are `dist2`'s on coordinates converted to `f64` once.
+//! side `eps` (so neighbours lie in the 27 surrounding cells) and sorted by cell key (radix);
+//! every cell's forward half-neighbourhood (13 cells) is at most 5 slices of the sorted points,
+//! found by pointers sweeping the sorted keys. Pass 1 counts neighbourhoods pair by pair over
+//! those slices (branch-free, each pair once) and keeps each point's first `K = 7` forward
+//! neighbours in fixed slots; pass 2 joins core points with a union-find and keeps each border
+//! point's nearest core neighbour, from the kept slots, searching again only for points with
+//! more forward neighbours. The slots are a fixed 32 bytes per point: no neighbour list that
+//! grows with density is ever stored (Open3D's DBSCAN stores all of them and runs out of memory
+//! on dense clouds). Distances are `dist2`'s on coordinates converted to `f64` once.
 
 use serde::Deserialize;
 
@@ -242,7 +244,7 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
             .enumerate()
             .map(|(i, &c)| (key_of(c) << idx_bits) | i as u64)
             .collect();
-        packed.sort_unstable();
+        radix_sort_bits(&mut packed, idx_bits, idx_bits + total_bits);
         let mask = (1u64 << idx_bits) - 1;
         packed.iter().map(|&k| (k & mask) as u32).collect()
     } else {
@@ -256,11 +258,13 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
         .collect();
     let mut start: Vec<u32> = Vec::new();
     let mut cell_key: Vec<u64> = Vec::new();
+    let mut last = u64::MAX; // never a key: keys are padded by one cell
     for (s, &i) in order.iter().enumerate() {
         let k = key_of(rel[i as usize]);
-        if cell_key.last() != Some(&k) {
+        if k != last {
             start.push(s as u32);
             cell_key.push(k);
+            last = k;
         }
     }
     drop(rel);
@@ -300,25 +304,45 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
         }
     }
     let range = |c: usize| start[c] as usize..start[c + 1] as usize;
+    // Only the non-empty slices, per cell (fewer short loops below).
+    let mut slices: Vec<(u32, u32)> = Vec::with_capacity(2 * ncells);
+    let mut slice_end: Vec<u32> = Vec::with_capacity(ncells);
+    for cols in &fwd {
+        slices.extend(cols.iter().filter(|s| s.0 < s.1));
+        slice_end.push(slices.len() as u32);
+    }
+    drop(fwd);
+    let cell_slices = |c: usize| {
+        let a = if c == 0 { 0 } else { slice_end[c - 1] as usize };
+        &slices[a..slice_end[c] as usize]
+    };
 
     // Pass 1: neighbourhood sizes, each pair once. Branch-free: a mispredicted branch per pair
-    // cost more than the distance itself.
+    // cost more than the distance itself. The first K forward neighbours of each point are kept
+    // for pass 2 (a fixed K + 1 slots per point, the last one a sink: memory does not grow with
+    // density; a point with more forward neighbours is searched again in pass 2).
     let mut count = vec![1u32; n];
-    for (c, cols) in fwd.iter().enumerate() {
+    let mut nb = vec![0u32; n * (K + 1)];
+    let mut nfwd = vec![0u32; n];
+    for c in 0..ncells {
+        let cols = cell_slices(c);
         let r = range(c);
         for i in r.clone() {
             let pi = sp[i];
             let mut acc = 0u32;
+            let slots = &mut nb[i * (K + 1)..(i + 1) * (K + 1)];
             let own = (i as u32 + 1, r.end as u32);
             for &(a, b) in std::iter::once(&own).chain(cols) {
                 let (a, b) = (a as usize, b as usize);
-                for (q, k) in sp[a..b].iter().zip(&mut count[a..b]) {
+                for ((q, k), j) in sp[a..b].iter().zip(&mut count[a..b]).zip(a as u32..) {
                     let w = (d2(&pi, q) <= eps2) as u32;
+                    slots[(acc as usize).min(K)] = j;
                     acc += w;
                     *k += w;
                 }
             }
             count[i] += acc;
+            nfwd[i] = acc;
         }
     }
     let min_pts = params.min_pts.min(u32::MAX as usize) as u32;
@@ -329,16 +353,38 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
     // point keeps its nearest core neighbour (ties: the lower input index).
     let mut parent: Vec<u32> = (0..n as u32).collect();
     let mut best: Vec<(f64, u32)> = vec![(f64::INFINITY, u32::MAX); n];
-    for (c, cols) in fwd.iter().enumerate() {
+    let mut link =
+        |i: usize, j: usize, ri: &mut u32, parent: &mut Vec<u32>| match (core[i], core[j]) {
+            (true, true) => {
+                let rj = find(parent, j as u32);
+                if rj != *ri {
+                    let lo = (*ri).min(rj);
+                    parent[(*ri).max(rj) as usize] = lo;
+                    *ri = lo;
+                }
+            }
+            (true, false) => offer(&mut best[j], d2(&sp[i], &sp[j]), order[i]),
+            (false, true) => offer(&mut best[i], d2(&sp[i], &sp[j]), order[j]),
+            (false, false) => {}
+        };
+    for c in 0..ncells {
+        let cols = cell_slices(c);
         let r = range(c);
         for i in r.clone() {
-            let pi = sp[i];
             // i's root, kept current as it joins others (most neighbours are already in its set).
             let mut ri = if core[i] {
                 find(&mut parent, i as u32)
             } else {
                 0
             };
+            let k = nfwd[i] as usize;
+            if k <= K {
+                for &j in &nb[i * (K + 1)..i * (K + 1) + k] {
+                    link(i, j as usize, &mut ri, &mut parent);
+                }
+                continue;
+            }
+            let pi = sp[i];
             let own = (i as u32 + 1, r.end as u32);
             for &(a, b) in std::iter::once(&own).chain(cols) {
                 // The neighbours within eps as a bit mask (branch-free), then only those.
@@ -352,19 +398,7 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
                     while mask != 0 {
                         let j = base + mask.trailing_zeros() as usize;
                         mask &= mask - 1;
-                        match (core[i], core[j]) {
-                            (true, true) => {
-                                let rj = find(&mut parent, j as u32);
-                                if rj != ri {
-                                    let lo = ri.min(rj);
-                                    parent[ri.max(rj) as usize] = lo;
-                                    ri = lo;
-                                }
-                            }
-                            (true, false) => offer(&mut best[j], d2(&pi, &sp[j]), order[i]),
-                            (false, true) => offer(&mut best[i], d2(&pi, &sp[j]), order[j]),
-                            (false, false) => {}
-                        }
+                        link(i, j, &mut ri, &mut parent);
                     }
                     base = end;
                 }
@@ -400,8 +434,12 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
         + sp.capacity() * 24
         + start.capacity() * 4
         + cell_key.capacity() * 8
-        + fwd.capacity() * 40
+        + ncells * 40 // forward slices before compaction
+        + slices.capacity() * 8
+        + slice_end.capacity() * 4
         + n * 4 // counts
+        + nb.capacity() * 4
+        + nfwd.capacity() * 4
         + parent.capacity() * 4
         + core.capacity()
         + best.capacity() * 16
@@ -411,6 +449,31 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
     out.work_bytes = work_bytes;
     Ok(out)
 }
+
+/// Stable LSD radix sort of `v` by bits `lo..hi`, 8 bits per pass.
+fn radix_sort_bits(v: &mut Vec<u64>, lo: u32, hi: u32) {
+    let mut tmp = vec![0u64; v.len()];
+    let mut shift = lo;
+    while shift < hi {
+        let mut count = [0usize; 257];
+        for &x in v.iter() {
+            count[((x >> shift) & 0xff) as usize + 1] += 1;
+        }
+        for d in 0..256 {
+            count[d + 1] += count[d];
+        }
+        for &x in v.iter() {
+            let d = ((x >> shift) & 0xff) as usize;
+            tmp[count[d]] = x;
+            count[d] += 1;
+        }
+        std::mem::swap(v, &mut tmp);
+        shift += 8;
+    }
+}
+
+/// Forward neighbours kept per point between the passes.
+const K: usize = 7;
 
 /// `dist2` of two points already in `f64` (the same operations in the same order).
 #[inline(always)]
