@@ -188,6 +188,8 @@ struct Seen {
     frames: Vec<(i64, i64, Instant, i64)>,
     /// (source_utime, state, arrival) of every status.
     statuses: Vec<(i64, i8, Instant)>,
+    /// (arrival, fault reason) of every FAULT status.
+    faults: Vec<(Instant, String)>,
     undecodable: usize,
     heartbeats: usize,
 }
@@ -235,7 +237,12 @@ fn run(args: &Args) -> Result<(), String> {
             let at = Instant::now();
             let mut s = s.borrow_mut();
             match CollisionStatus::decode(m.data) {
-                Ok(st) => s.statuses.push((st.source_utime, st.state, at)),
+                Ok(st) => {
+                    if st.state == CollisionStatus::FAULT {
+                        s.faults.push((at, st.fault_reason.clone()));
+                    }
+                    s.statuses.push((st.source_utime, st.state, at));
+                }
                 Err(_) => s.undecodable += 1,
             }
         })
@@ -377,6 +384,29 @@ fn run(args: &Args) -> Result<(), String> {
         "frames without a status: {missed}; statuses without a frame (FAULT while silent): {fault_no_frame}; undecodable: {}",
         seen.undecodable
     );
+    let mut reasons: Vec<(String, usize)> = Vec::new();
+    for (at, why) in &seen.faults {
+        if *at >= measure_from && *at < measure_to {
+            // The reason without its numbers, to group like faults.
+            let key: String = why
+                .chars()
+                .map(|c| {
+                    if c.is_ascii_digit() || c == '.' {
+                        '#'
+                    } else {
+                        c
+                    }
+                })
+                .collect();
+            match reasons.iter_mut().find(|r| r.0 == key) {
+                Some(r) => r.1 += 1,
+                None => reasons.push((key, 1)),
+            }
+        }
+    }
+    for (why, k) in &reasons {
+        println!("  FAULT x{k}: {why}");
+    }
     if lat.is_empty() {
         println!("no frame was matched to a status: no latency");
     } else {
