@@ -11,7 +11,8 @@ use lhd_detection::tunnel::{
 use lhd_detection::{Freshness, State, Thresholds};
 use lhd_geometry::truck::{TruckConfig, TruckModelKind};
 use lhd_kinematics::{
-    Inclinations, LidarMountConfig, NamedBoxConfig, WorkingDevice, WorkingDeviceConfig,
+    Inclinations, LagCompensator, LagConfig, LidarMountConfig, NamedBoxConfig, WorkingDevice,
+    WorkingDeviceConfig,
 };
 use lhd_sim::{InclinationSample, Scenario, SimConfig, Simulation};
 use std::time::Instant;
@@ -68,6 +69,8 @@ pub struct Variant {
     pub truck: Option<TruckJudge>,
     /// Short description of the settings that differ (for tables).
     pub label: String,
+    /// The inclinometer lag compensation of the variant's machine description.
+    pub lag: LagConfig,
 }
 
 impl Variant {
@@ -82,6 +85,8 @@ impl Variant {
         let wd: WorkingDeviceConfig = section(&machine, "working_device", &mname)?
             .ok_or_else(|| anyhow!("{mname} has no [working_device]"))?;
         let device = WorkingDevice::new(wd).with_context(|| format!("{mname} [working_device]"))?;
+        let lag: LagConfig = section(&machine, "inclinometer_lag", &mname)?.unwrap_or_default();
+        LagCompensator::new(lag).with_context(|| format!("{mname} [inclinometer_lag]"))?;
 
         let tunnel = if detectors.contains(&Detector::Tunnel) {
             let (tname, ttext) = match &src.tunnel {
@@ -162,6 +167,7 @@ impl Variant {
             tunnel,
             truck,
             label,
+            lag,
         })
     }
 }
@@ -277,19 +283,10 @@ pub fn run(
             let truth = sim.truth(t).tunnel.distance;
             let frame = sim.lidar_frame(t);
             // The inclinations the detector holds at frame time: samples up to the frame's time.
-            let i0 = sim.inclination_index(t);
-            let mut hist = AngleHistory::new(8);
-            for i in (i0 - 5)..=i0 {
-                let s = sim.inclination_sample(i);
-                hist.push(AngleSample {
-                    utime: us(s.stamp),
-                    inclinations: to_incl(&s),
-                    usable: true,
-                });
-            }
             let mut si = 0;
             for v in variants {
                 let Some(j) = &v.tunnel else { continue };
+                let hist = angle_history(&sim, t, v.lag)?;
                 let r = match j.det.config().mode {
                     Mode::Paper => j.det.judge(&frame.points, BucketPose::NotUsed),
                     Mode::Kinematic => match hist.at(us(t), &fresh) {
@@ -348,10 +345,19 @@ pub fn run(
             })
             .ok_or_else(|| anyhow!("no detector variant to take the working device from"))?;
         let dt = 1.0 / rate;
+        let mut lags = variants
+            .iter()
+            .map(|v| LagCompensator::new(v.lag))
+            .collect::<Result<Vec<_>, _>>()?;
         for k in 0..n {
             let t = k as f64 * dt;
             let s = sim.inclination_sample(k);
-            let incl = to_incl(&s);
+            // Each variant's compensation of the reading; the tooth tip uses the first's.
+            let per_variant: Vec<_> = lags
+                .iter_mut()
+                .map(|l| l.push(us(s.stamp), &to_incl(&s)))
+                .collect();
+            let incl = per_variant[0];
             let state = sim.state_at(t);
             if work.tooth {
                 let a = sim.state_at((t - dt).max(0.0));
@@ -382,16 +388,16 @@ pub fn run(
                     status: SensorStatus::Ok,
                     stamp_us: us(t),
                 };
-                let angles = TruckAngles {
-                    inclinations: incl,
-                    boom_status: SensorStatus::Ok,
-                    bucket_status: SensorStatus::Ok,
-                    chassis_status: SensorStatus::Ok,
-                    stamp_us: us(t),
-                };
                 let mut si = 0;
-                for v in variants {
+                for (v, incl) in variants.iter().zip(&per_variant) {
                     let Some(j) = &v.truck else { continue };
+                    let angles = TruckAngles {
+                        inclinations: *incl,
+                        boom_status: SensorStatus::Ok,
+                        bucket_status: SensorStatus::Ok,
+                        chassis_status: SensorStatus::Ok,
+                        stamp_us: us(t),
+                    };
                     let r = j.det.judge(Some(&angles), Some(&pose), us(t));
                     truck_out[si].recs.push(FrameRec {
                         t,
@@ -415,6 +421,26 @@ pub fn run(
         tooth,
         wall_s: t0.elapsed().as_secs_f64(),
     })
+}
+
+/// The inclinations the tunnel detector holds at frame time `t`: the samples up to `t`,
+/// lag-compensated in order as the program does, the last six kept.
+fn angle_history(sim: &Simulation, t: f64, lag: LagConfig) -> Result<AngleHistory> {
+    let i0 = sim.inclination_index(t);
+    let mut lag = LagCompensator::new(lag)?;
+    let mut hist = AngleHistory::new(8);
+    for i in (i0 - 12)..=i0 {
+        let s = sim.inclination_sample(i);
+        let incl = lag.push(us(s.stamp), &to_incl(&s));
+        if i > i0 - 6 {
+            hist.push(AngleSample {
+                utime: us(s.stamp),
+                inclinations: incl,
+                usable: true,
+            });
+        }
+    }
+    Ok(hist)
 }
 
 /// Prints the truth and each tunnel variant's verdict at `t`, points in the base frame B.
@@ -449,17 +475,8 @@ pub fn explain(
     let fresh = Freshness {
         max_age_us: us(cfg.run.angle_max_age),
     };
-    let i0 = sim.inclination_index(t);
-    let mut hist = AngleHistory::new(8);
-    for i in (i0 - 5)..=i0 {
-        let s = sim.inclination_sample(i);
-        hist.push(AngleSample {
-            utime: us(s.stamp),
-            inclinations: to_incl(&s),
-            usable: true,
-        });
-    }
     for v in variants {
+        let hist = angle_history(&sim, t, v.lag)?;
         let Some(j) = &v.tunnel else { continue };
         let pred = hist
             .at(us(t), &fresh)

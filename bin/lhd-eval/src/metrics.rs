@@ -60,6 +60,9 @@ pub struct DetectorStats {
     pub false_alarms: usize,
     /// false_alarms / frames with true clearance >= threshold.
     pub false_alarm_rate: f64,
+    /// False alarms whose true clearance is at least [`FAR`] above the threshold: not a
+    /// near-threshold call but a wrong one.
+    pub false_alarms_far: usize,
     /// WARNING verdicts.
     pub warnings: usize,
     /// FAULT verdicts.
@@ -93,6 +96,9 @@ pub struct DetectorStats {
 }
 
 /// Scores one series. `run` names the run in the examples.
+/// How far above the threshold a false alarm's true clearance must be to count as far (metres).
+pub const FAR: f64 = 0.1;
+
 pub fn score(run: &str, recs: &[FrameRec], collision: f64, error_below: f64) -> DetectorStats {
     let mut s = DetectorStats {
         frames: recs.len(),
@@ -156,6 +162,9 @@ pub fn score(run: &str, recs: &[FrameRec], collision: f64, error_below: f64) -> 
             clear_truth += 1;
             if r.state == State::Collision {
                 s.false_alarms += 1;
+                if r.truth >= collision + FAR {
+                    s.false_alarms_far += 1;
+                }
                 if s.false_alarm_examples.len() < 10 {
                     s.false_alarm_examples
                         .push((run.to_string(), r.t, r.truth, r.clearance));
@@ -248,6 +257,7 @@ pub fn merge(parts: &[&DetectorStats]) -> DetectorStats {
         s.missed += p.missed;
         s.fault_in_alarm += p.fault_in_alarm;
         s.false_alarms += p.false_alarms;
+        s.false_alarms_far += p.false_alarms_far;
         s.warnings += p.warnings;
         s.faults += p.faults;
         s.alarm_episodes += p.alarm_episodes;

@@ -70,7 +70,8 @@ pub struct CompactRun {
 
 pub const DEFINITIONS: &str = "truth alarm: true clearance < collision threshold; flagged: truth alarm and COLLISION; \
 missed: truth alarm and CLEAR or WARNING; fault_in_alarm: truth alarm and FAULT; false alarm: true clearance >= threshold \
-and COLLISION; false_alarm_rate = false alarms / frames with true clearance >= threshold; clearance_error = detected - true \
+and COLLISION; false_alarm_rate = false alarms / frames with true clearance >= threshold; false_alarms_far (FA+10): \
+false alarms with true clearance >= threshold + 0.1 m; clearance_error = detected - true \
 over non-FAULT frames with true clearance < run.error_below; latency: first truth-alarm frame of an episode to the first \
 COLLISION in it, scenario seconds";
 
@@ -304,7 +305,7 @@ fn f(x: Option<f64>, scale: f64, prec: usize) -> String {
 
 fn header() -> String {
     format!(
-        "{:<26} {:<6} {:<12} {:>6} {:>6} {:>6} {:>5} {:>5} {:>5} {:>8} {:>5} {:>5} {:>20} {:>7} {:>7}",
+        "{:<26} {:<6} {:<12} {:>6} {:>6} {:>6} {:>5} {:>5} {:>5} {:>8} {:>6} {:>5} {:>5} {:>20} {:>7} {:>7}",
         "run",
         "det",
         "variant",
@@ -315,6 +316,7 @@ fn header() -> String {
         "f@al",
         "FA",
         "FA/frame",
+        "FA+10",
         "warn",
         "fault",
         "err cm mean/p95/max",
@@ -327,7 +329,7 @@ fn line(name: &str, d: &DetRow) -> String {
     let s = &d.stats;
     let e = &s.clearance_error;
     format!(
-        "{:<26} {:<6} {:<12} {:>6} {:>6} {:>6} {:>5} {:>5} {:>5} {:>8.5} {:>5} {:>5} {:>20} {:>7} {:>7}",
+        "{:<26} {:<6} {:<12} {:>6} {:>6} {:>6} {:>5} {:>5} {:>5} {:>8.5} {:>6} {:>5} {:>5} {:>20} {:>7} {:>7}",
         name,
         d.detector.name(),
         d.variant,
@@ -338,6 +340,7 @@ fn line(name: &str, d: &DetRow) -> String {
         s.fault_in_alarm,
         s.false_alarms,
         s.false_alarm_rate,
+        s.false_alarms_far,
         s.warnings,
         s.faults,
         format!(

@@ -153,9 +153,11 @@ fn run(cli: Cli) -> Result<()> {
         &machine.truck,
     )
     .context("invalid detector configuration")?;
+    let lag = lhd_kinematics::LagCompensator::new(machine.inclinometer_lag)
+        .context("invalid machine configuration")?;
     match &cli.log {
-        Some(log) => offline(&det, &cfg.program, log),
-        None => live(&det, &cfg.program, &cli.common),
+        Some(log) => offline(&det, lag, &cfg.program, log),
+        None => live(&det, lag, &cfg.program, &cli.common),
     }
 }
 
@@ -167,6 +169,8 @@ struct Inputs {
     pose: Option<Result<TruckPoseSample, String>>,
     /// Angle samples waiting to be judged (normally at most one).
     pending: Vec<AngleSample>,
+    /// The inclinometers' lag compensation (`machine.toml [inclinometer_lag]`).
+    lag: lhd_kinematics::LagCompensator,
     last_angle_seq: Option<i64>,
     received: i64,
     undecodable: i64,
@@ -187,7 +191,12 @@ fn judge(
     det.judge(angles, pose.and_then(|p| p.as_ref().ok()), now)
 }
 
-fn live(det: &TruckDetector, prog: &ProgramConfig, common: &CommonArgs) -> Result<()> {
+fn live(
+    det: &TruckDetector,
+    lag: lhd_kinematics::LagCompensator,
+    prog: &ProgramConfig,
+    common: &CommonArgs,
+) -> Result<()> {
     let shutdown = Shutdown::install()?;
     let url = common.resolve_lcm_url(Some(&prog.lcm_url));
     let lcm = lcm::Lcm::new(url.as_deref()).context("cannot create the LCM instance")?;
@@ -202,7 +211,10 @@ fn live(det: &TruckDetector, prog: &ProgramConfig, common: &CommonArgs) -> Resul
         lcm.url(),
         prog.status_channel
     );
-    let inputs = Rc::new(RefCell::new(Inputs::default()));
+    let inputs = Rc::new(RefCell::new(Inputs {
+        lag,
+        ..Inputs::default()
+    }));
     let _angles_sub = {
         let inputs = inputs.clone();
         lcm.subscribe_msg::<Inclination, _>(
@@ -218,7 +230,8 @@ fn live(det: &TruckDetector, prog: &ProgramConfig, common: &CommonArgs) -> Resul
                             i.angle_gaps += 1;
                         }
                         i.last_angle_seq = Some(m.seq);
-                        let s = angle_sample(&m);
+                        let mut s = angle_sample(&m);
+                        s.inclinations = i.lag.push(s.stamp_us, &s.inclinations);
                         i.angles = Some(s);
                         i.pending.push(s);
                     }
@@ -361,7 +374,12 @@ fn regex_escape(channel: &str) -> String {
     out
 }
 
-fn offline(det: &TruckDetector, prog: &ProgramConfig, log: &Path) -> Result<()> {
+fn offline(
+    det: &TruckDetector,
+    mut lag: lhd_kinematics::LagCompensator,
+    prog: &ProgramConfig,
+    log: &Path,
+) -> Result<()> {
     let reader = lcm_log::LogReader::open(log)
         .with_context(|| format!("cannot open the log {}", log.display()))?;
     let stdout = std::io::stdout();
@@ -393,7 +411,8 @@ fn offline(det: &TruckDetector, prog: &ProgramConfig, log: &Path) -> Result<()> 
                     continue;
                 }
             };
-            let a = angle_sample(&m);
+            let mut a = angle_sample(&m);
+            a.inclinations = lag.push(a.stamp_us, &a.inclinations);
             let t0 = Instant::now();
             let v = judge(det, Some(&a), pose.as_ref(), e.timestamp_us);
             let took = t0.elapsed();

@@ -85,6 +85,8 @@ struct Judge {
     detector: TunnelDetector,
     machine: Option<MachineModel>,
     angles: AngleHistory,
+    /// The inclinometers' lag compensation, applied before the history.
+    lag: lhd_kinematics::LagCompensator,
     angle_fresh: Freshness,
     json: bool,
     dump: Option<std::path::PathBuf>,
@@ -106,6 +108,8 @@ impl Judge {
             detector,
             machine,
             angles: AngleHistory::new(cfg.timing.angle_history),
+            lag: lhd_kinematics::LagCompensator::new(cfg.machine.inclinometer_lag)
+                .context("invalid machine configuration")?,
             angle_fresh: Freshness::from_periods(
                 cfg.timing.angle_period,
                 cfg.timing.angle_timeout_periods,
@@ -120,14 +124,15 @@ impl Judge {
 
     fn add_angles(&mut self, m: &Inclination) {
         let ok = |s: i8| s == Inclination::STATUS_OK || s == Inclination::STATUS_DEGRADED;
+        let reading = lhd_kinematics::Inclinations {
+            boom: m.boom_inclination,
+            bucket: m.bucket_inclination,
+            chassis_pitch: m.chassis_pitch,
+            chassis_roll: m.chassis_roll,
+        };
         self.angles.push(AngleSample {
             utime: m.utime,
-            inclinations: lhd_kinematics::Inclinations {
-                boom: m.boom_inclination,
-                bucket: m.bucket_inclination,
-                chassis_pitch: m.chassis_pitch,
-                chassis_roll: m.chassis_roll,
-            },
+            inclinations: self.lag.push(m.utime, &reading),
             usable: ok(m.boom_status) && ok(m.bucket_status) && ok(m.chassis_status),
         });
     }

@@ -7,21 +7,34 @@
 //! nearest *visible* rock, 10 to 20 cm too far (the misses of `near_contact` and `wall_strike`).
 //!
 //! This module makes the assumption a human operator makes: rock surfaces continue. For every
-//! sample on the predicted bucket hull (its vertices and points along its edges), it takes the
-//! environment voxels within `fit_radius`, fits a plane to them (least squares, by the smallest
-//! eigenvector of their covariance), and, when
-//! - the fit is a surface (at least `min_fit_points` voxels, RMS residual at most `max_fit_rms`,
-//!   spread in its plane at least `min_extent`),
-//! - the sample's foot on that plane is hidden from the sensor by the bucket itself (the ray from
-//!   the sensor to the foot enters the bucket's hull first), so no measurement can exist there,
+//! sample on the predicted bucket hull (its vertices and points every `edge_step` along its
+//! edges):
+//! 1. the environment voxels within `fit_radius` (or, when the whole neighbourhood is in the
+//!    shadow, the `nearest_fit_points` nearest within `surround_radius`) are fitted with a plane
+//!    (least squares: the smallest eigenvector of their covariance); the fit must be a surface
+//!    (at least `min_fit_points` voxels, RMS residual at most `max_fit_rms`, spread in its plane
+//!    at least `min_extent`);
+//! 2. the sample's foot on that plane must be hidden from the sensor by the bucket itself (the
+//!    ray from the sensor to the foot enters the bucket's hull first): where the sensor can see,
+//!    the measurement decides;
+//! 3. the surface must be *interpolated*: its voxels (those within `inlier_distance` of the plane,
+//!    out to `surround_radius`) leave no empty sector wider than `max_gap_deg` around the foot.
+//!    A surface seen on one side only is still continued, but only up to contact (its plane must
+//!    not cut the bucket: past a wall's edge, such as a truck's side wall under the bucket, the
+//!    plane goes on through the air the bucket is in), at most `max_extrapolation` from its
+//!    nearest voxel, and not where the sensor saw through the plane (`pierce_count` voxels behind
+//!    it on rays crossing it within `pierce_radius` of the foot).
 //!
-//! takes the sample's signed distance to the plane (negative = beyond the surface, i.e. inside
-//! the rock) minus `margin` (the rock's roughness about its plane) as a *hidden clearance*. The
-//! detector reports the smallest of the observed, model and hidden clearances; the hidden one
-//! is an inference, not a measurement, and the result says which one decided.
+//! The sample's signed distance to the plane (negative = beyond the surface, inside the rock)
+//! minus `margin + rms_factor * rms` (how far rock may stand out of its plane unseen) is a
+//! *hidden clearance*. The detector reports the smallest of the observed, model and hidden
+//! clearances; the hidden one is an inference, not a measurement, and the result says which one
+//! decided (`Basis::Hidden`, status part `tunnel_hidden`).
 //!
-//! A plane minimises over a convex hull at a vertex, so vertices alone would do for one plane;
-//! the edge samples give every part of a 3 m wide bucket a plane fitted to its own neighbourhood.
+//! What it cannot do: a rough wall's undulation (5 cm over 1.5 m tilts a 1 m patch by up to
+//! 0.2 rad) continued from one side reads the hidden rock up to ~10 cm too close or too far; the
+//! margin covers the first part of that, false alarms pay for the rest (measured in
+//! `lhd-eval`). Only a sensor that sees beside the bucket removes it.
 
 use lhd_pointcloud::Point;
 use nalgebra::{Matrix3, Point3, SymmetricEigen, Vector3};
@@ -47,7 +60,7 @@ pub struct ShadowConfig {
     /// second axis, metres): a thin strip of points does not define a plane. Default 0.1.
     pub min_extent: f64,
     /// Subtracted from a hidden clearance: how far rock may stand out of its fitted plane
-    /// unseen (metres). Default 0.05.
+    /// unseen (metres). Default 0.03.
     pub margin: f64,
     /// Spacing of the samples along the hull's edges (metres). Default 0.25.
     pub edge_step: f64,
@@ -62,6 +75,23 @@ pub struct ShadowConfig {
     pub surround_radius: f64,
     /// Voxels this close to the fitted plane count for the sector test (metres). Default 0.1.
     pub inlier_distance: f64,
+    /// When fewer than `min_fit_points` voxels lie within `fit_radius` (the whole neighbourhood
+    /// of a bucket corner can be in its shadow), the nearest this many within
+    /// `surround_radius` fit the plane instead. Default 48.
+    pub nearest_fit_points: usize,
+    /// The clearance is lowered by `margin + rms_factor * rms`: a rougher fit, a wider margin.
+    /// Default 1.0.
+    pub rms_factor: f64,
+    /// A plane that the seen points do not surround at its hidden foot (see `max_gap_deg`) is
+    /// still continued there unless the sensor saw through it: at least `pierce_count` seen
+    /// points behind the plane whose rays cross it within `pierce_radius` of the foot (the
+    /// top of a truck's side wall under the bucket, seen past). Default 1.5 m, 3 points.
+    pub pierce_radius: f64,
+    /// See `pierce_radius`. Default 3.
+    pub pierce_count: usize,
+    /// A surface continued from one side only reaches at most this far from its nearest seen
+    /// point (metres). Default 1.0.
+    pub max_extrapolation: f64,
 }
 
 impl Default for ShadowConfig {
@@ -72,11 +102,16 @@ impl Default for ShadowConfig {
             min_fit_points: 12,
             max_fit_rms: 0.025,
             min_extent: 0.1,
-            margin: 0.05,
+            margin: 0.03,
             edge_step: 0.25,
             max_gap_deg: 150.0,
             surround_radius: 2.0,
             inlier_distance: 0.1,
+            nearest_fit_points: 48,
+            rms_factor: 1.0,
+            pierce_radius: 1.5,
+            pierce_count: 3,
+            max_extrapolation: 1.0,
         }
     }
 }
@@ -117,6 +152,7 @@ pub fn hull_samples(hull: &ConvexPolyhedron, step: f64) -> Vec<Point3<f64>> {
 pub fn hidden_clearance(
     hull: &ConvexPolyhedron,
     env: &[Point],
+    seen: &[Point],
     cfg: &ShadowConfig,
 ) -> Option<HiddenSurface> {
     if !cfg.enabled || env.len() < cfg.min_fit_points {
@@ -126,9 +162,14 @@ pub fn hidden_clearance(
         .iter()
         .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
         .collect();
+    let seen: Vec<Vector3<f64>> = seen
+        .iter()
+        .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+        .collect();
     let r2 = cfg.fit_radius * cfg.fit_radius;
     let s2 = cfg.surround_radius.max(cfg.fit_radius).powi(2);
     let max_gap = cfg.max_gap_deg.to_radians();
+    let x2 = cfg.max_extrapolation * cfg.max_extrapolation;
     let mut best: Option<HiddenSurface> = None;
     let mut near: Vec<Vector3<f64>> = Vec::new();
     let mut around: Vec<Vector3<f64>> = Vec::new();
@@ -144,21 +185,45 @@ pub fn hidden_clearance(
                 around.push(*q);
             }
         }
+        if near.len() < cfg.min_fit_points && around.len() >= cfg.min_fit_points {
+            let k = cfg
+                .nearest_fit_points
+                .max(cfg.min_fit_points)
+                .min(around.len());
+            let key = |q: &Vector3<f64>| (q - s.coords).norm_squared();
+            around.select_nth_unstable_by(k - 1, |a, b| key(a).total_cmp(&key(b)));
+            near.clear();
+            near.extend_from_slice(&around[..k]);
+        }
         let Some((c, n, rms)) = fit_plane(&near, cfg) else {
             continue;
         };
-        // Free space is on the sensor's side of a surface the sensor saw.
-        let n = if n.dot(&(-c)) < 0.0 { -n } else { n };
+        let n = towards_sensor(n, &c);
         let d = n.dot(&(s.coords - c));
         let foot = Point3::from(s.coords - n * d);
         if !hidden_by(hull, &foot) {
             continue;
         }
-        around.retain(|q| n.dot(&(q - c)).abs() <= cfg.inlier_distance);
-        if largest_gap(&around, &foot.coords, &n) > max_gap {
+        let clearance = d - cfg.margin - cfg.rms_factor * rms;
+        if best.is_some_and(|b| clearance >= b.clearance) {
             continue;
         }
-        let clearance = d - cfg.margin;
+        // Interpolated (the same surface seen all around the foot), or continued from one side.
+        around.retain(|q| n.dot(&(q - c)).abs() <= cfg.inlier_distance);
+        if largest_gap(&around, &foot.coords, &n) > max_gap {
+            // From one side only, the surface is trusted up to contact, not through the bucket
+            // (past a wall's edge, a truck's side wall under the bucket, its plane goes on
+            // through the air where the bucket is), not far, and not where the sensor saw
+            // through it.
+            if hull.points().iter().any(|v| n.dot(&(v.coords - c)) < 0.0)
+                || !around
+                    .iter()
+                    .any(|q| (q - foot.coords).norm_squared() <= x2)
+                || pierced(&seen, &c, &n, &foot.coords, cfg) >= cfg.pierce_count
+            {
+                continue;
+            }
+        }
         if best.is_none_or(|b| clearance < b.clearance) {
             best = Some(HiddenSurface {
                 clearance,
@@ -199,6 +264,37 @@ fn fit_plane(
     }
     let normal = eig.eigenvectors.column(order[0]).into_owned();
     Some((c, normal.normalize(), rms))
+}
+
+/// How many of the `seen` points lie behind the plane (`c`, `n`; `n` towards the sensor at the
+/// origin) on rays that cross it within `pierce_radius` of `foot`: the sensor saw through the
+/// plane there, so the surface does not go on that way.
+fn pierced(
+    seen: &[Vector3<f64>],
+    c: &Vector3<f64>,
+    n: &Vector3<f64>,
+    foot: &Vector3<f64>,
+    cfg: &ShadowConfig,
+) -> usize {
+    let nc = n.dot(c);
+    let r2 = cfg.pierce_radius * cfg.pierce_radius;
+    seen.iter()
+        .filter(|q| {
+            let nq = n.dot(q);
+            // Behind the plane by more than the inlier band, and the ray from the origin
+            // crosses the plane (at t = nc / nq in (0, 1)) near the foot.
+            nq - nc < -cfg.inlier_distance && nq.abs() > 1e-12 && {
+                let t = nc / nq;
+                t > 0.0 && t < 1.0 && (*q * t - foot).norm_squared() <= r2
+            }
+        })
+        .count()
+}
+
+/// `n` or `-n`, whichever points from the plane through `c` towards the sensor at the origin:
+/// free space is on the sensor's side of a surface the sensor saw.
+fn towards_sensor(n: Vector3<f64>, c: &Vector3<f64>) -> Vector3<f64> {
+    if n.dot(&(-c)) < 0.0 { -n } else { n }
 }
 
 /// The widest empty sector (radians) around `foot` of `pts` projected onto the plane through
@@ -285,7 +381,7 @@ mod tests {
         // The wall 0.05 m beside the cube's side y = 0.5: the part beside the cube is hidden.
         let pts = wall(0.55, 2.0..6.0, &hull);
         assert!(pts.len() < 40 * 21 - 50, "the test wall must have its hole");
-        let h = hidden_clearance(&hull, &pts, &cfg).expect("a hidden plane");
+        let h = hidden_clearance(&hull, &pts, &pts, &cfg).expect("a hidden plane");
         assert!(
             (h.clearance - 0.05).abs() < 1e-3,
             "clearance {} (sample {:?})",
@@ -294,7 +390,7 @@ mod tests {
         );
         assert!(h.rms < 1e-6);
         // The margin is subtracted.
-        let m = hidden_clearance(&hull, &pts, &ShadowConfig::default()).unwrap();
+        let m = hidden_clearance(&hull, &pts, &pts, &ShadowConfig::default()).unwrap();
         assert!((m.clearance - (0.05 - ShadowConfig::default().margin)).abs() < 1e-3);
     }
 
@@ -310,7 +406,7 @@ mod tests {
             }
         }
         assert_eq!(
-            hidden_clearance(&hull, &front, &ShadowConfig::default()),
+            hidden_clearance(&hull, &front, &front, &ShadowConfig::default()),
             None
         );
     }
@@ -335,13 +431,13 @@ mod tests {
             ]);
         }
         assert_eq!(
-            hidden_clearance(&hull, &rough, &ShadowConfig::default()),
+            hidden_clearance(&hull, &rough, &rough, &ShadowConfig::default()),
             None
         );
         // A single line of points beside the cube: too thin.
         let line: Vec<Point> = (0..40).map(|i| [2.0 + 0.1 * i as f32, 0.6, 0.9]).collect();
         assert_eq!(
-            hidden_clearance(&hull, &line, &ShadowConfig::default()),
+            hidden_clearance(&hull, &line, &line, &ShadowConfig::default()),
             None
         );
     }
@@ -356,7 +452,7 @@ mod tests {
             margin: 0.0,
             ..Default::default()
         };
-        let h = hidden_clearance(&hull, &pts, &cfg).expect("a hidden plane");
+        let h = hidden_clearance(&hull, &pts, &pts, &cfg).expect("a hidden plane");
         assert!((h.clearance + 0.05).abs() < 1e-3, "{}", h.clearance);
     }
 
@@ -367,14 +463,31 @@ mod tests {
             margin: 0.0,
             ..Default::default()
         };
-        // The wall beside the cube, but only below z = -0.3: the plane y = 0.55 would pass
-        // 5 cm from the cube, yet nothing says the wall goes on up behind it.
-        let pts: Vec<Point> = wall(0.55, 2.0..6.0, &hull)
+        // A low wall beside the cube, only below z = -0.3 (a truck's side wall under the
+        // bucket): its plane y = 0.55 would pass 5 cm from the cube.
+        let low: Vec<Point> = wall(0.55, 2.0..6.0, &hull)
             .into_iter()
             .filter(|p| p[2] < -0.3)
             .collect();
-        assert!(pts.len() > 100);
-        assert_eq!(hidden_clearance(&hull, &pts, &cfg), None);
+        assert!(low.len() > 100);
+        // Nothing says where it ends: continued (no evidence against it).
+        let h = hidden_clearance(&hull, &low, &low, &cfg).expect("continued");
+        assert!((h.clearance - 0.05).abs() < 1e-3);
+        // The sensor sees a wall behind it (y = 1) through the plane's continuation above the
+        // low wall: the surface does not go on up there.
+        let mut seen = low.clone();
+        for i in 0..60 {
+            for k in 0..30 {
+                let (x, z) = (4.0 + 0.1 * i as f64, -0.5 + 0.1 * k as f64);
+                let far = Point3::new(x, 1.0, z);
+                let cross = far.coords * 0.55;
+                if cross.z > -0.3 && !hidden_by(&hull, &far) {
+                    seen.push([x as f32, 1.0, z as f32]);
+                }
+            }
+        }
+        assert!(seen.len() > low.len() + 100);
+        assert_eq!(hidden_clearance(&hull, &low, &seen, &cfg), None);
         // The angular test itself: a foot inside a ring of points, and one beside a half-plane.
         let ring: Vec<Vector3<f64>> = (0..12)
             .map(|i| {
@@ -397,6 +510,6 @@ mod tests {
             enabled: false,
             ..Default::default()
         };
-        assert_eq!(hidden_clearance(&hull, &pts, &off), None);
+        assert_eq!(hidden_clearance(&hull, &pts, &pts, &off), None);
     }
 }

@@ -72,6 +72,11 @@ pub struct TruckDetectorConfig {
     pub collision_threshold: f64,
     /// WARNING below this clearance, metres.
     pub warning_distance: f64,
+    /// Subtracted from the exact clearance before the thresholds, metres: the error of the
+    /// kinematic chain (inclinometer noise and quantum, what remains of their lag, calibration).
+    /// Default 0.02.
+    #[serde(default = "default_clearance_margin")]
+    pub clearance_margin: f64,
     /// Expected period of the angle samples, seconds (50 Hz: 0.02).
     pub angle_period_s: f64,
     /// Expected period of the truck pose messages, seconds.
@@ -86,6 +91,10 @@ pub struct TruckDetectorConfig {
     pub accept_uncertain_truck_pose: bool,
     /// Truck pose source.
     pub truck_pose: TruckPoseSource,
+}
+
+fn default_clearance_margin() -> f64 {
+    0.02
 }
 
 /// Why a configuration was rejected.
@@ -151,7 +160,8 @@ pub struct TruckPoseSample {
 pub struct TruckVerdict {
     /// CLEAR / WARNING / COLLISION / FAULT.
     pub state: State,
-    /// Exact signed clearance bucket hull to truck, metres (negative: penetration). NaN in FAULT.
+    /// Exact signed clearance bucket hull to truck minus `clearance_margin`, metres (negative:
+    /// penetration). NaN in FAULT.
     pub clearance: f64,
     /// The SAT value of the bucket box against the nearest part (lower bound of the box's
     /// clearance, or minus its penetration depth). NaN in FAULT.
@@ -262,6 +272,12 @@ impl TruckDetector {
                     "{name} must be > 0, got {v}"
                 )));
             }
+        }
+        if !(cfg.clearance_margin.is_finite() && cfg.clearance_margin >= 0.0) {
+            return Err(TruckDetectorError::Config(format!(
+                "clearance_margin must be finite and >= 0, got {}",
+                cfg.clearance_margin
+            )));
         }
         let fixed_pose = match cfg.truck_pose {
             TruckPoseSource::Topic => None,
@@ -513,13 +529,14 @@ impl TruckDetector {
             Some(b) => b,
             None => return Err(GeometryError::Config("the truck model has no parts".into())),
         };
-        let mut state = self.thresholds.classify(contact.distance);
+        let clearance = contact.distance - self.cfg.clearance_margin;
+        let mut state = self.thresholds.classify(clearance);
         if sat_best.0 <= 0.0 && state == State::Clear {
             state = State::Warning;
         }
         Ok(TruckVerdict {
             state,
-            clearance: contact.distance,
+            clearance,
             sat_value: sat_best.0,
             sat_value_other_box: other_best,
             part: names[part_i].name,

@@ -84,7 +84,8 @@ impl Role {
 #[serde(deny_unknown_fields)]
 pub struct KinematicConfig {
     /// Voxels within this distance outside the predicted bucket box are bucket (model and
-    /// LiDAR error). Must be below the collision threshold. Default 0.05 m.
+    /// LiDAR error, the bucket moving while the inclinometers lag). Must be below the collision
+    /// threshold. Default 0.1 m.
     pub bucket_margin: f64,
     /// Voxels within this distance outside a boom or chassis box are the machine. Default 0.1 m.
     pub machine_margin: f64,
@@ -99,7 +100,7 @@ pub struct KinematicConfig {
 impl Default for KinematicConfig {
     fn default() -> Self {
         KinematicConfig {
-            bucket_margin: 0.05,
+            bucket_margin: 0.1,
             machine_margin: 0.1,
             min_bucket_voxels: 10,
             min_environment_cluster: 10,
@@ -232,6 +233,8 @@ impl TunnelConfig {
             ("shadow.edge_step", self.shadow.edge_step),
             ("shadow.surround_radius", self.shadow.surround_radius),
             ("shadow.inlier_distance", self.shadow.inlier_distance),
+            ("shadow.pierce_radius", self.shadow.pierce_radius),
+            ("shadow.max_extrapolation", self.shadow.max_extrapolation),
         ] {
             if !value.is_finite() || value <= 0.0 {
                 return Err(ConfigError::NotPositive { name, value });
@@ -244,6 +247,7 @@ impl TunnelConfig {
             ("shadow.max_fit_rms", self.shadow.max_fit_rms),
             ("shadow.min_extent", self.shadow.min_extent),
             ("shadow.margin", self.shadow.margin),
+            ("shadow.rms_factor", self.shadow.rms_factor),
         ] {
             if !value.is_finite() || value < 0.0 {
                 return Err(ConfigError::NotAMargin { name, value });
@@ -706,7 +710,7 @@ impl TunnelDetector {
             if let Some(hull) = &hull {
                 let reach = cfg.shadow.fit_radius.max(cfg.shadow.surround_radius);
                 let near = near_box(&env, hull.points(), reach);
-                r.hidden = crate::shadow::hidden_clearance(hull, &near, &cfg.shadow);
+                r.hidden = crate::shadow::hidden_clearance(hull, &near, &env, &cfg.shadow);
                 if let Some(h) = r.hidden
                     && h.clearance < clearance
                 {
@@ -1273,7 +1277,15 @@ mod tests {
         ];
         let r = d.judge(&f.points, BucketPose::Predicted(&p));
         assert!(r.counts.machine > 100, "{:?}", r.counts);
-        assert!((r.clearance - 0.3).abs() < 0.03, "{}", r.clearance);
+        let measured = r.observed_clearance.min(r.model_clearance);
+        assert!((measured - 0.3).abs() < 0.03, "{measured}");
+        // The wall beside the bucket is hidden: its continuation, minus the margin, is reported.
+        let margin = d.config().shadow.margin;
+        assert!(
+            r.clearance > 0.3 - margin - 0.02 && r.clearance <= measured,
+            "{}",
+            r.clearance
+        );
         // Without the machine boxes the arm (0.35 m from the bucket) becomes environment.
         let bare = d.judge(
             &f.points,

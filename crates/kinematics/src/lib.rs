@@ -12,6 +12,7 @@
 
 mod device;
 mod dh;
+mod lag;
 mod machine;
 
 pub use device::{
@@ -19,6 +20,7 @@ pub use device::{
     WorkingDeviceConfig,
 };
 pub use dh::{DhChain, DhLink};
+pub use lag::{LagCompensator, LagConfig, LagError};
 pub use machine::{LidarMountConfig, MachineConfig, NamedBoxConfig};
 
 /// Everything that can go wrong in this crate.

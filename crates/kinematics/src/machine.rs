@@ -81,6 +81,9 @@ pub struct MachineConfig {
     pub chassis: Vec<NamedBoxConfig>,
     /// The truck.
     pub truck: TruckConfig,
+    /// The inclinometers' lag, compensated by the detectors.
+    #[serde(default)]
+    pub inclinometer_lag: crate::LagConfig,
 }
 
 #[cfg(test)]

@@ -65,6 +65,7 @@ fn det_cfg() -> TruckDetectorConfig {
     TruckDetectorConfig {
         collision_threshold: 0.15,
         warning_distance: 0.5,
+        clearance_margin: 0.0,
         angle_period_s: 0.02,
         truck_pose_period_s: 0.1,
         stale_periods: 3.0,
@@ -141,6 +142,34 @@ fn bucket_inside_open_bed_is_no_alarm_but_naive_box_alarms() {
         assert_eq!(v.state, State::Collision, "naive gap {gap}: {v:?}");
         assert!(v.clearance < 0.0 && v.sat_value < 0.0);
         assert_eq!(v.part, "truck");
+    }
+}
+
+#[test]
+fn the_clearance_margin_is_subtracted_before_the_thresholds() {
+    let exact = detector(TruckModelKind::Parts);
+    let margined = TruckDetector::new(
+        TruckDetectorConfig {
+            clearance_margin: 0.05,
+            ..det_cfg()
+        },
+        device_cfg(),
+        &truck_cfg(TruckModelKind::Parts),
+    )
+    .unwrap();
+    // 0.17 m above the bed floor: WARNING exactly, COLLISION with 5 cm of margin.
+    let (a, p) = bucket_over_bed(&exact, 0.17);
+    let v0 = exact.judge(Some(&a), Some(&p), NOW);
+    let v1 = margined.judge(Some(&a), Some(&p), NOW);
+    assert!((v0.clearance - 0.17).abs() < 1e-6, "{v0:?}");
+    assert!((v0.clearance - v1.clearance - 0.05).abs() < 1e-9);
+    assert_eq!((v0.state, v1.state), (State::Warning, State::Collision));
+    for bad in [-0.01, f64::NAN] {
+        let cfg = TruckDetectorConfig {
+            clearance_margin: bad,
+            ..det_cfg()
+        };
+        assert!(TruckDetector::new(cfg, device_cfg(), &truck_cfg(TruckModelKind::Parts)).is_err());
     }
 }
 
