@@ -6,6 +6,9 @@
 //! CPU time from `getrusage(RUSAGE_THREAD)`), because on a shared 2-core machine the wall time
 //! includes waiting for the CPU. Stage times (µs) of one run are printed to stderr.
 //!
+//! Then each stage alone on the same frame (group `stages_default_sim_frame`), including the exact
+//! refinement `lhd_pointcloud::refine::closest_original_pair`.
+//!
 //! `cargo bench -p tunnel-detector --bench detector`
 
 use std::path::Path;
@@ -52,6 +55,8 @@ fn bench(c: &mut Criterion) {
         frame.points.len()
     );
 
+    stages(c, &frame.points);
+
     let mut grp = c.benchmark_group("detector_default_sim_frame");
     for mode in [Mode::Paper, Mode::Kinematic] {
         let det = TunnelDetector::new(TunnelConfig {
@@ -85,6 +90,51 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
+    grp.finish();
+}
+
+/// Each stage of the paper mode alone on the same frame, with the detector's default parameters
+/// (range 7 m, leaf 0.1 m, eps 0.11 m, min_pts 4), and the exact refinement on original points
+/// by `lhd_pointcloud::refine::closest_original_pair` (largest cluster = tunnel, second = bucket).
+fn stages(c: &mut Criterion, raw: &[[f32; 3]]) {
+    use lhd_pointcloud::nearest::closest_pair_indexed;
+    use lhd_pointcloud::refine::closest_original_pair;
+    use lhd_pointcloud::{DbscanParams, NearestIndex, dbscan, range_filter, voxel_grid};
+    let params = DbscanParams::default();
+    let f = range_filter(raw, 7.0).unwrap();
+    let g = voxel_grid(&f.points, 0.1).unwrap();
+    let members = g.members();
+    let cl = dbscan(&g.centroids, &params).unwrap();
+    let ids = |k: i32| -> Vec<usize> { (0..g.len()).filter(|&v| cl.labels()[v] == k).collect() };
+    let (tunnel, bucket) = (ids(0), ids(1));
+    let tc: Vec<[f32; 3]> = tunnel.iter().map(|&v| g.centroids[v]).collect();
+    let bc: Vec<[f32; 3]> = bucket.iter().map(|&v| g.centroids[v]).collect();
+    let index = NearestIndex::new(&tc);
+    let pair = closest_pair_indexed(&bc, &index).unwrap();
+    let seed = Some((pair.query_index, pair.target_index));
+    let refined =
+        closest_original_pair(&g, &members, &f.points, &bucket, &tunnel, &index, seed).unwrap();
+    eprintln!(
+        "stages: {} in range, {} voxels, clusters {:?}, voxel-level clearance {:.4} m, on original points {:.4} m ({} voxel pairs, {} point pairs)",
+        f.points.len(),
+        g.len(),
+        &cl.sizes()[..cl.num_clusters().min(3)],
+        pair.distance,
+        refined.distance,
+        refined.voxel_pairs,
+        refined.point_pairs
+    );
+    let mut grp = c.benchmark_group("stages_default_sim_frame");
+    grp.bench_function("range_filter", |b| b.iter(|| range_filter(raw, 7.0)));
+    grp.bench_function("voxel_grid", |b| b.iter(|| voxel_grid(&f.points, 0.1)));
+    grp.bench_function("voxel_members", |b| b.iter(|| g.members()));
+    grp.bench_function("dbscan", |b| b.iter(|| dbscan(&g.centroids, &params)));
+    grp.bench_function("voxel_closest_pair", |b| {
+        b.iter(|| closest_pair_indexed(&bc, &NearestIndex::new(&tc)))
+    });
+    grp.bench_function("closest_original_pair", |b| {
+        b.iter(|| closest_original_pair(&g, &members, &f.points, &bucket, &tunnel, &index, seed))
+    });
     grp.finish();
 }
 
