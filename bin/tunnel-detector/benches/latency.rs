@@ -62,7 +62,9 @@ fn parse_args() -> Result<Args, String> {
                 println!("{HELP}");
                 std::process::exit(0);
             }
-            other => return Err(format!("unknown argument {other:?}\n\n{HELP}")),
+            // `cargo bench -p tunnel-detector -- FILTER --criterion-flag` passes its arguments to
+            // every bench of the package: not ours, noted and ignored.
+            other => eprintln!("latency: ignoring argument {other:?} (see --help)"),
         }
     }
     if a.mode != "kinematic" && a.mode != "paper" {
