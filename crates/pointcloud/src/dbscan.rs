@@ -594,6 +594,27 @@ mod tests {
     }
 
     #[test]
+    fn wide_clouds_take_the_radix_path_and_match_the_reference() {
+        // About 10^6 cells of eps per axis (60 key bits) and 40 points (6 index bits): the
+        // packed key does not fit a u64, so the points are ordered by the general radix sort.
+        let mut pts = Vec::new();
+        for i in 0..20 {
+            let d = i as f32 * 0.0004;
+            pts.push([d, 0.0, 0.0]);
+            pts.push([1000.0 + d, 1000.0, 1000.0 - d]);
+        }
+        let params = DbscanParams {
+            eps: 0.001,
+            min_pts: 3,
+        };
+        let c = dbscan(&pts, &params).unwrap();
+        let r = crate::reference::dbscan(&pts, &params);
+        assert_eq!(c.labels(), r.labels());
+        assert_eq!(c.core(), r.core());
+        assert_eq!(c.sizes(), &[20, 20]);
+    }
+
+    #[test]
     fn min_pts_one_makes_every_point_core() {
         let c = dbscan(
             &[[0.0; 3], [9.0, 0.0, 0.0]],
