@@ -223,9 +223,9 @@ fn bad_scenario_is_a_clear_error() {
     assert!(err.contains("no keyframes"), "{err}");
 }
 
-/// A sweep of the clearance margin over the strike: subtracting a margin from the measured
-/// clearance can only turn WARNINGs into COLLISIONs, so misses must not grow, and a margin as
-/// large as the occlusion error removes them.
+/// A sweep of the hidden-rock continuation over the strike: without it the rock beside the
+/// bucket's front corner, hidden behind the bucket, is missed at the start of the strike; with it
+/// (the default) nothing is missed.
 #[test]
 fn sweep_reports_each_value() {
     let dir = tempfile::tempdir().unwrap();
@@ -235,16 +235,16 @@ fn sweep_reports_each_value() {
         &[
             "sweep",
             "--param",
-            "tunnel:tunnel.distance.margin",
+            "tunnel:tunnel.shadow.enabled",
             "--values",
-            "0.0,0.3",
+            "true,false",
             "--json",
             "--sim-set",
             "lidar.dust_density=0.0",
             "strike.toml",
         ],
     );
-    assert_eq!(rep["param"], "tunnel:tunnel.distance.margin");
+    assert_eq!(rep["param"], "tunnel:tunnel.shadow.enabled");
     let points = rep["points"].as_array().unwrap();
     assert_eq!(points.len(), 2);
     let missed = |i: usize| {
@@ -253,10 +253,6 @@ fn sweep_reports_each_value() {
         assert!(n(d, "truth_alarm_frames") >= 5, "{d}");
         n(d, "missed")
     };
-    assert!(missed(1) <= missed(0));
-    assert!(
-        missed(0) > 0,
-        "the default margin misses the start of the strike"
-    );
-    assert_eq!(missed(1), 0, "a 0.3 m margin covers the occlusion");
+    assert_eq!(missed(0), 0, "the continuation catches the whole strike");
+    assert!(missed(1) > 0, "without it the strike's start is missed");
 }

@@ -217,7 +217,11 @@ fn angles_in_statuses_out_and_stale_input_gives_fault() {
         assert_eq!(m.detector, "truck");
         assert_eq!(m.frame, "base");
         assert_eq!(m.threshold, 0.15);
-        assert!(m.clearance > 20.0 && m.sat_value > 0.0 && m.sat_value <= m.clearance + 1e-9);
+        // The SAT value bounds the exact clearance from below; the reported clearance is the
+        // exact one minus `clearance_margin` (0.02 m in config/truck-detector.toml).
+        assert!(
+            m.clearance > 20.0 && m.sat_value > 0.0 && m.sat_value <= m.clearance + 0.02 + 1e-9
+        );
         // Tooth tip at q = (0, 0), worked by hand: pivot (0, 0, 1.9) + (3.2 + 1.75, 0, -0.35).
         let tip = [4.95, 0.0, 1.55];
         assert!(
@@ -244,7 +248,11 @@ fn angles_in_statuses_out_and_stale_input_gives_fault() {
     let m = got.borrow()[i].0.clone();
     assert_eq!(m.state, CollisionStatus::COLLISION, "{m:?}");
     assert_eq!(m.part, "right_wall");
-    assert!(m.clearance < 0.0 && m.clearance >= -0.05 - 1e-6, "{m:?}");
+    // 5 cm into the wall, minus the 0.02 m clearance_margin.
+    assert!(
+        m.clearance < 0.0 && m.clearance >= -0.05 - 0.02 - 1e-6,
+        "{m:?}"
+    );
     // 30 cm above the wall: WARNING.
     pose_seq += 1;
     lcm.publish_msg("TRUCK_POSE", &truck_pose(pose_seq, -0.3, false))
@@ -259,7 +267,7 @@ fn angles_in_statuses_out_and_stale_input_gives_fault() {
     });
     let m = got.borrow()[i].0.clone();
     assert_eq!(m.state, CollisionStatus::WARNING, "{m:?}");
-    assert!((m.clearance - 0.3).abs() < 1e-6);
+    assert!((m.clearance - (0.3 - 0.02)).abs() < 1e-6, "{m:?}");
 
     // Phase C: angles stop. FAULT must come once the last sample is older than three periods
     // (150 ms), not before, and promptly after (watchdog every 5 ms; slack for a loaded host).

@@ -353,8 +353,10 @@ fn kinematic_mode_uses_the_angles_and_faults_without_them() {
     lcm.publish_msg("LIDAR_POINTS", &cloud_at(t2, 2)).unwrap();
     let s2 = wait_for(t2);
     assert_eq!(s2.state, CollisionStatus::WARNING, "{s2:?}");
+    // Measured to within 4 cm; the rock hidden behind the bucket, continued from what is seen
+    // (minus its margin), may read a few centimetres closer.
     assert!(
-        (s2.clearance - truth).abs() < 0.04,
+        s2.clearance < truth + 0.04 && s2.clearance > truth - 0.07,
         "clearance {} truth {truth}",
         s2.clearance
     );
