@@ -467,12 +467,6 @@ fn cmd_tooth(ctx: &Ctx, a: &ToothArgs) -> Result<ExitCode> {
         a.profile.clone()
     };
     let base = ctx.cfg.variants.first().context("no default variant")?;
-    let v = Variant::build(
-        "default",
-        &[Detector::Tunnel],
-        &Overrides::parse(&base.set)?,
-        &ctx.src,
-    )?;
     let mut rows = Vec::new();
     for p in &profiles {
         let set = ctx
@@ -481,6 +475,16 @@ fn cmd_tooth(ctx: &Ctx, a: &ToothArgs) -> Result<ExitCode> {
             .get(p)
             .with_context(|| format!("no sensor profile `{p}` in [sensor_profiles]"))?;
         let o = Overrides::parse(set)?;
+        // The profile's machine/tunnel/truck overrides (e.g. the lag the detector compensates)
+        // apply to the detector's model, its sim overrides to the simulated sensors.
+        let mut vset = base.set.clone();
+        vset.extend(set.iter().filter(|s| !s.starts_with("sim:")).cloned());
+        let v = Variant::build(
+            "default",
+            &[Detector::Tunnel],
+            &Overrides::parse(&vset)?,
+            &ctx.src,
+        )?;
         let jobs: Vec<(RunSpec, Vec<String>)> = specs
             .iter()
             .map(|s| {

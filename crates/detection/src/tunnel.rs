@@ -385,7 +385,7 @@ pub struct StageCounts {
     pub environment: usize,
     /// Machine voxels (kinematic mode).
     pub machine: usize,
-    /// Original points compared by the refinement (bucket, environment).
+    /// The refinement's work: voxel pairs and original point pairs compared.
     pub refined: (usize, usize),
 }
 
@@ -632,57 +632,20 @@ impl TunnelDetector {
         let members = grid.members();
         if cfg.distance.refine && d_v < cfg.distance.refine_below {
             let t = Instant::now();
-            // An upper bound first: the exact minimum over the originals of the closest voxel
-            // pair. Voxel pairs whose centroids are more than U + 2 delta apart cannot beat it.
-            let (vb, vt) = (bucket_ids[pair.query_index], env_ids[pair.target_index]);
-            let mut upper = (f64::INFINITY, pair.query, pair.target);
-            for &a in members.of(vb) {
-                for &b in members.of(vt) {
-                    let (pa, pb) = (f.points[a as usize], f.points[b as usize]);
-                    let d = lhd_pointcloud::dist2(&pa, &pb).sqrt();
-                    if d < upper.0 {
-                        upper = (d, pa, pb);
-                    }
-                }
-            }
-            clearance = upper.0;
-            r.closest = Some((upper.1, upper.2));
-            let radius = upper.0 + 2.0 * cfg.delta();
-            let cand_b: Vec<usize> = (0..bucket.len())
-                .filter(|&i| index.nearest_within(&bucket[i], radius).is_some())
-                .collect();
-            let mut lo = [f32::INFINITY; 3];
-            let mut hi = [f32::NEG_INFINITY; 3];
-            for &i in &cand_b {
-                for k in 0..3 {
-                    lo[k] = lo[k].min(bucket[i][k]);
-                    hi[k] = hi[k].max(bucket[i][k]);
-                }
-            }
-            let rad = radius as f32 * 1.0001;
-            let mut ob: Vec<Point> = Vec::new();
-            for &i in &cand_b {
-                ob.extend(
-                    members
-                        .of(bucket_ids[i])
-                        .iter()
-                        .map(|&k| f.points[k as usize]),
-                );
-            }
-            let mut ot: Vec<Point> = Vec::new();
-            for (j, p) in env.iter().enumerate() {
-                if (0..3).all(|k| p[k] >= lo[k] - rad && p[k] <= hi[k] + rad) {
-                    ot.extend(members.of(env_ids[j]).iter().map(|&k| f.points[k as usize]));
-                }
-            }
-            r.counts.refined = (ob.len(), ot.len());
-            // Original points are dense: a fine index.
-            let fine = NearestIndex::with_cell(&ot, 0.05);
-            if let Some(pair) = closest_pair_indexed(&ob, &fine)
-                && pair.distance < clearance
-            {
-                clearance = pair.distance;
-                r.closest = Some((pair.query, pair.target));
+            // The exact minimum over the original points of the bucket and environment voxels,
+            // started from the voxel-level closest pair.
+            if let Some(p) = lhd_pointcloud::refine::closest_original_pair(
+                &grid,
+                &members,
+                &f.points,
+                &bucket_ids,
+                &env_ids,
+                &index,
+                Some((pair.query_index, pair.target_index)),
+            ) {
+                clearance = p.distance;
+                r.closest = Some((p.a, p.b));
+                r.counts.refined = (p.voxel_pairs, p.point_pairs);
             }
             r.times.refine_us = us(t);
         }
