@@ -535,6 +535,7 @@ pub fn explain(
             );
         }
         println!("  counts {:?}", r.counts);
+        println!("  times (us) {:?}", r.times);
         if let Some(pr) = &pred {
             let bb = pr.bucket.transformed(&j.model.t_bl);
             println!(

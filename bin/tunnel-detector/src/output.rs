@@ -93,6 +93,8 @@ pub fn json_line(cloud: &PointCloud, s: &CollisionStatus, r: &TunnelResult) -> S
             "segment": t.segment_us,
             "distance": t.distance_us,
             "refine": t.refine_us,
+            "model": t.model_us,
+            "hidden": t.hidden_us,
             "total": t.total_us,
         },
     })

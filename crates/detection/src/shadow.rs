@@ -37,6 +37,7 @@
 //! `lhd-eval`). Only a sensor that sees beside the bucket removes it.
 
 use lhd_pointcloud::Point;
+use lhd_pointcloud::nearest::NearestIndex;
 use nalgebra::{Matrix3, Point3, SymmetricEigen, Vector3};
 use parry3d_f64::query::{Ray, RayCast};
 use parry3d_f64::shape::ConvexPolyhedron;
@@ -62,7 +63,7 @@ pub struct ShadowConfig {
     /// Subtracted from a hidden clearance: how far rock may stand out of its fitted plane
     /// unseen (metres). Default 0.03.
     pub margin: f64,
-    /// Spacing of the samples along the hull's edges (metres). Default 0.25.
+    /// Spacing of the samples along the hull's edges (metres). Default 0.5.
     pub edge_step: f64,
     /// Interpolate, never extrapolate: seen from the foot, in the fitted plane, the fitted points
     /// must leave no empty sector wider than this (degrees). At most 180 puts the foot inside
@@ -103,7 +104,7 @@ impl Default for ShadowConfig {
             max_fit_rms: 0.025,
             min_extent: 0.1,
             margin: 0.03,
-            edge_step: 0.25,
+            edge_step: 0.5,
             max_gap_deg: 150.0,
             surround_radius: 2.0,
             inlier_distance: 0.1,
@@ -158,6 +159,7 @@ pub fn hidden_clearance(
     if !cfg.enabled || env.len() < cfg.min_fit_points {
         return None;
     }
+    let env_f32 = env;
     let env: Vec<Vector3<f64>> = env
         .iter()
         .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
@@ -173,18 +175,22 @@ pub fn hidden_clearance(
     let mut best: Option<HiddenSurface> = None;
     let mut near: Vec<Vector3<f64>> = Vec::new();
     let mut around: Vec<Vector3<f64>> = Vec::new();
+    let index = NearestIndex::with_cell(env_f32, cfg.surround_radius.max(cfg.fit_radius) / 2.0);
+    let reach = s2.sqrt();
     for s in hull_samples(hull, cfg.edge_step) {
         near.clear();
         around.clear();
-        for q in &env {
+        let sf = [s.x as f32, s.y as f32, s.z as f32];
+        index.for_each_within(&sf, reach, |i, _| {
+            let q = env[i];
             let d2 = (q - s.coords).norm_squared();
             if d2 <= r2 {
-                near.push(*q);
+                near.push(q);
             }
             if d2 <= s2 {
-                around.push(*q);
+                around.push(q);
             }
-        }
+        });
         if near.len() < cfg.min_fit_points && around.len() >= cfg.min_fit_points {
             let k = cfg
                 .nearest_fit_points

@@ -404,6 +404,10 @@ pub struct StageTimes {
     pub distance_us: u64,
     /// Refinement on original points.
     pub refine_us: u64,
+    /// Kinematic mode: the predicted bucket hull to the environment.
+    pub model_us: u64,
+    /// Kinematic mode: the rock hidden behind the bucket ([`crate::shadow`]).
+    pub hidden_us: u64,
     /// Everything.
     pub total_us: u64,
 }
@@ -670,6 +674,8 @@ impl TunnelDetector {
                 }
                 None => r.model_clearance = f64::INFINITY,
             }
+            r.times.model_us = us(t);
+            let t = Instant::now();
             if let Some(hull) = &hull {
                 let reach = cfg.shadow.fit_radius.max(cfg.shadow.surround_radius);
                 let near = near_box(&env, hull.points(), reach);
@@ -683,7 +689,7 @@ impl TunnelDetector {
                     r.decided_by = Basis::Hidden;
                 }
             }
-            r.times.refine_us += us(t);
+            r.times.hidden_us = us(t);
         }
         r.clearance = clearance - cfg.distance.margin;
         Ok(())
