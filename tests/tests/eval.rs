@@ -157,10 +157,10 @@ fn strike_is_caught_and_clear_pass_raises_nothing() {
     );
 
     // The strike: the truth says collision, and the default tunnel detector raises COLLISION
-    // during it. It does not flag every truth-alarm frame: near the start of the strike the rock
-    // beside the bucket's lower front corner is hidden from the LiDAR by the bucket's own side
-    // plate, and the detector measures the nearest rock it can see (see the README's results);
-    // the report must show those misses, with their true clearances.
+    // during it. The rock beside the bucket's lower front corner is hidden from the LiDAR by the
+    // bucket's own side plate; the detector continues the visible rock into that shadow (see the
+    // README's results, and `sweep_reports_each_value` for what happens without it). Any missed
+    // frames must be listed with their true clearances.
     let strike = run(&rep, "short_strike");
     let tunnel = det(strike, "default", "tunnel");
     assert_eq!(n(tunnel, "frames"), 21, "2 s at 10 Hz, both ends: {tunnel}");
