@@ -94,15 +94,17 @@ fn bench(c: &mut Criterion) {
 }
 
 /// Each stage of the paper mode alone on the same frame, with the detector's default parameters
-/// (range 7 m, leaf 0.1 m, eps 0.11 m, min_pts 4), and the exact refinement on original points
+/// (`TunnelConfig::default()`: range 8.5 m, leaf 0.1 m, eps 0.11 m, min_pts 4), and the exact
+/// refinement on original points
 /// by `lhd_pointcloud::refine::closest_original_pair` (largest cluster = tunnel, second = bucket).
 fn stages(c: &mut Criterion, raw: &[[f32; 3]]) {
     use lhd_pointcloud::nearest::closest_pair_indexed;
     use lhd_pointcloud::refine::closest_original_pair;
     use lhd_pointcloud::{DbscanParams, NearestIndex, dbscan, range_filter, voxel_grid};
-    let params = DbscanParams::default();
-    let f = range_filter(raw, 7.0).unwrap();
-    let g = voxel_grid(&f.points, 0.1).unwrap();
+    let d = TunnelConfig::default();
+    let params: DbscanParams = d.dbscan;
+    let f = range_filter(raw, d.max_range).unwrap();
+    let g = voxel_grid(&f.points, d.voxel_leaf).unwrap();
     let members = g.members();
     let cl = dbscan(&g.centroids, &params).unwrap();
     let ids = |k: i32| -> Vec<usize> { (0..g.len()).filter(|&v| cl.labels()[v] == k).collect() };

@@ -164,10 +164,6 @@ pub fn hidden_clearance(
         .iter()
         .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
         .collect();
-    let seen: Vec<Vector3<f64>> = seen
-        .iter()
-        .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
-        .collect();
     let r2 = cfg.fit_radius * cfg.fit_radius;
     let s2 = cfg.surround_radius.max(cfg.fit_radius).powi(2);
     let max_gap = cfg.max_gap_deg.to_radians();
@@ -225,7 +221,7 @@ pub fn hidden_clearance(
                 || !around
                     .iter()
                     .any(|q| (q - foot.coords).norm_squared() <= x2)
-                || pierced(&seen, &c, &n, &foot.coords, cfg) >= cfg.pierce_count
+                || pierced(seen, &c, &n, &foot.coords, cfg) >= cfg.pierce_count
             {
                 continue;
             }
@@ -276,7 +272,7 @@ fn fit_plane(
 /// origin) on rays that cross it within `pierce_radius` of `foot`: the sensor saw through the
 /// plane there, so the surface does not go on that way.
 fn pierced(
-    seen: &[Vector3<f64>],
+    seen: &[Point],
     c: &Vector3<f64>,
     n: &Vector3<f64>,
     foot: &Vector3<f64>,
@@ -285,13 +281,14 @@ fn pierced(
     let nc = n.dot(c);
     let r2 = cfg.pierce_radius * cfg.pierce_radius;
     seen.iter()
-        .filter(|q| {
-            let nq = n.dot(q);
+        .filter(|p| {
+            let q = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            let nq = n.dot(&q);
             // Behind the plane by more than the inlier band, and the ray from the origin
             // crosses the plane (at t = nc / nq in (0, 1)) near the foot.
             nq - nc < -cfg.inlier_distance && nq.abs() > 1e-12 && {
                 let t = nc / nq;
-                t > 0.0 && t < 1.0 && (*q * t - foot).norm_squared() <= r2
+                t > 0.0 && t < 1.0 && (q * t - foot).norm_squared() <= r2
             }
         })
         .count()

@@ -553,4 +553,4 @@ impl TruckDetector {
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

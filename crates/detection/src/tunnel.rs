@@ -678,7 +678,8 @@ impl TunnelDetector {
             let t = Instant::now();
             if let Some(hull) = &hull {
                 let reach = cfg.shadow.fit_radius.max(cfg.shadow.surround_radius);
-                let near = near_box(&env, hull.points(), reach);
+                let inside = grown_box(hull.points(), reach);
+                let near: Vec<Point> = env.iter().filter(|q| inside(q)).copied().collect();
                 r.hidden = crate::shadow::hidden_clearance(hull, &near, &env, &cfg.shadow);
                 if let Some(h) = r.hidden
                     && h.clearance < clearance
@@ -711,19 +712,12 @@ impl TunnelDetector {
     ) -> Option<(f64, Point, Point)> {
         use parry3d_f64::query::PointQuery;
         let reach = self.cfg.distance.refine_below + self.cfg.delta();
-        let mut lo = [f64::INFINITY; 3];
-        let mut hi = [f64::NEG_INFINITY; 3];
-        for v in hull.points() {
-            for k in 0..3 {
-                lo[k] = lo[k].min(v[k] - reach);
-                hi[k] = hi[k].max(v[k] + reach);
-            }
-        }
+        let inside = grown_box(hull.points(), reach);
         let to_p3 = |q: &Point| Point3::new(q[0] as f64, q[1] as f64, q[2] as f64);
         let near: Vec<(usize, f64)> = env
             .iter()
             .enumerate()
-            .filter(|(_, q)| (0..3).all(|k| (q[k] as f64) >= lo[k] && (q[k] as f64) <= hi[k]))
+            .filter(|(_, q)| inside(q))
             .map(|(j, q)| (j, hull.distance_to_local_point(&to_p3(q), true)))
             .filter(|&(_, d)| d <= reach)
             .collect();
@@ -804,8 +798,8 @@ impl TunnelDetector {
     }
 }
 
-/// The points of `pts` inside the bounding box of `vertices` grown by `reach`.
-fn near_box(pts: &[Point], vertices: &[Point3<f64>], reach: f64) -> Vec<Point> {
+/// A test for "inside the bounding box of `vertices` grown by `reach`".
+fn grown_box(vertices: &[Point3<f64>], reach: f64) -> impl Fn(&Point) -> bool {
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
     for v in vertices {
@@ -814,10 +808,7 @@ fn near_box(pts: &[Point], vertices: &[Point3<f64>], reach: f64) -> Vec<Point> {
             hi[k] = hi[k].max(v[k] + reach);
         }
     }
-    pts.iter()
-        .filter(|q| (0..3).all(|k| (q[k] as f64) >= lo[k] && (q[k] as f64) <= hi[k]))
-        .copied()
-        .collect()
+    move |q: &Point| (0..3).all(|k| (q[k] as f64) >= lo[k] && (q[k] as f64) <= hi[k])
 }
 
 /// Paper mode: cluster 0 (largest) = tunnel, cluster 1 = bucket.
@@ -1349,29 +1340,7 @@ mod tests {
     #[test]
     fn machine_model_puts_the_bucket_ahead_of_the_lidar() {
         // The shared default geometry (config/machine.toml).
-        let device = WorkingDevice::new(lhd_kinematics::WorkingDeviceConfig {
-            boom_pivot: [0.0, 0.0, 1.9],
-            boom_length: 3.2,
-            boom_limits: [-0.5, 0.85],
-            bucket_limits: [-1.0, 1.0],
-            limit_tolerance: 0.02,
-            ambiguity_tolerance: 0.002,
-            max_chassis_tilt: 0.35,
-            bucket_width: 3.0,
-            bucket_profile: vec![
-                [-0.15, 0.95],
-                [-0.15, -0.25],
-                [0.20, -0.40],
-                [1.60, -0.35],
-                [0.90, 0.55],
-            ],
-            tooth_tip: [1.75, 0.0, -0.35],
-            boom_arm_width: 0.3,
-            boom_arm_thickness: 0.35,
-            boom_arm_y: vec![-1.0, 1.0],
-            sensors: lhd_kinematics::SensorOffsets::default(),
-        })
-        .unwrap();
+        let device = WorkingDevice::new(crate::truck::tests::device_cfg()).unwrap();
         let m = MachineModel {
             device,
             t_bl: Isometry3::translation(-2.0, 0.0, 2.6),

@@ -8,7 +8,7 @@ use rand_chacha::ChaCha8Rng;
 
 /// The shared default geometry (as in config/machine.toml; the system test checks the shipped
 /// files end to end).
-fn device_cfg() -> WorkingDeviceConfig {
+pub(crate) fn device_cfg() -> WorkingDeviceConfig {
     WorkingDeviceConfig {
         boom_pivot: [0.0, 0.0, 1.9],
         boom_length: 3.2,
