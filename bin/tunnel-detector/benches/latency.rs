@@ -11,9 +11,16 @@
 //! a status, and the publisher's achieved rate and skipped scans. It measures; it asserts
 //! nothing about time.
 //!
+//! The latency is split in two: the detector's own time per frame (the status's
+//! `processing_us`: from the decoded frame to the finished status) and the rest (latency minus
+//! processing: the transport, the decoding of the 1.3 MB message and the scheduling of the
+//! detector's thread). The CPU time each program used in the window (from `/proc/PID/stat`) is
+//! printed too, to see who competes with the detector for the cores.
+//!
 //! ```text
-//! cargo build --release -p lidar-publisher -p angle-publisher
+//! cargo build --release -p lidar-publisher -p angle-publisher -p tunnel-detector
 //! cargo bench -p tunnel-detector --bench latency -- [--seconds 30] [--mode kinematic|paper] [--warmup 3]
+//!     [--lidar-set publishers.lidar_schedule=ahead]
 //! ```
 
 use std::cell::RefCell;
@@ -34,6 +41,8 @@ options:
   --seconds S       measuring time after the warm-up (default 30)
   --warmup S        frames of the first S seconds are not counted (default 3)
   --mode M          kinematic (default; starts angle-publisher too) or paper
+  --lidar-set K=V   passed to lidar-publisher as `--set K=V` (repeatable), e.g.
+                    publishers.lidar_schedule=ahead
   --help            this text
 
 Needs the release publishers: cargo build --release -p lidar-publisher -p angle-publisher";
@@ -42,6 +51,7 @@ struct Args {
     seconds: f64,
     warmup: f64,
     mode: String,
+    lidar_set: Vec<String>,
 }
 
 fn parse_args() -> Result<Args, String> {
@@ -49,6 +59,7 @@ fn parse_args() -> Result<Args, String> {
         seconds: 30.0,
         warmup: 3.0,
         mode: "kinematic".into(),
+        lidar_set: Vec::new(),
     };
     let mut it = std::env::args().skip(1);
     while let Some(arg) = it.next() {
@@ -58,6 +69,7 @@ fn parse_args() -> Result<Args, String> {
             "--seconds" => a.seconds = num(&value("--seconds")?)?,
             "--warmup" => a.warmup = num(&value("--warmup")?)?,
             "--mode" => a.mode = value("--mode")?,
+            "--lidar-set" => a.lidar_set.push(value("--lidar-set")?),
             "--help" | "-h" => {
                 println!("{HELP}");
                 std::process::exit(0);
@@ -124,6 +136,14 @@ impl Procs {
         }
     }
 
+    /// CPU time (user + system) each running child has used so far.
+    fn cpu_times(&self) -> Vec<(String, Option<Duration>)> {
+        self.0
+            .iter()
+            .map(|(n, c, _)| (n.clone(), cpu_time(c.id())))
+            .collect()
+    }
+
     fn check_running(&mut self) -> Result<(), String> {
         for (name, c, log) in &mut self.0 {
             if let Ok(Some(st)) = c.try_wait() {
@@ -162,6 +182,30 @@ fn stop_child(name: &str, c: &mut Child, log: &Path) {
     println!("{name}: killed after 5 s without exiting on SIGTERM");
 }
 
+/// CPU time (user + system) of a process so far, from `/proc/PID/stat` (None if unreadable).
+fn cpu_time(pid: u32) -> Option<Duration> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the command name (which is in parentheses and may contain spaces): state is
+    // field 3, utime 14 and stime 15 (clock ticks).
+    let rest = stat.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?;
+    let hz = clock_ticks_per_second();
+    Some(Duration::from_secs_f64(ticks as f64 / hz))
+}
+
+/// `getconf CLK_TCK` (100 on Linux unless the kernel is unusual).
+fn clock_ticks_per_second() -> f64 {
+    Command::new("getconf")
+        .arg("CLK_TCK")
+        .output()
+        .ok()
+        .and_then(|o| String::from_utf8(o.stdout).ok())
+        .and_then(|s| s.trim().parse::<f64>().ok())
+        .filter(|v| *v > 0.0)
+        .unwrap_or(100.0)
+}
+
 /// The last line of a log file.
 fn tail(log: &Path) -> String {
     std::fs::read_to_string(log)
@@ -188,8 +232,8 @@ fn now_utime() -> i64 {
 struct Seen {
     /// (utime, seq, arrival, arrival wall clock - utime in µs) of every frame.
     frames: Vec<(i64, i64, Instant, i64)>,
-    /// (source_utime, state, arrival) of every status.
-    statuses: Vec<(i64, i8, Instant)>,
+    /// (source_utime, state, arrival, processing_us, utime) of every status.
+    statuses: Vec<(i64, i8, Instant, i32, i64)>,
     /// (arrival, fault reason) of every FAULT status.
     faults: Vec<(Instant, String)>,
     undecodable: usize,
@@ -243,7 +287,8 @@ fn run(args: &Args) -> Result<(), String> {
                     if st.state == CollisionStatus::FAULT {
                         s.faults.push((at, st.fault_reason.clone()));
                     }
-                    s.statuses.push((st.source_utime, st.state, at));
+                    s.statuses
+                        .push((st.source_utime, st.state, at, st.processing_us, st.utime));
                 }
                 Err(_) => s.undecodable += 1,
             }
@@ -282,20 +327,31 @@ fn run(args: &Args) -> Result<(), String> {
     if args.mode == "kinematic" {
         procs.spawn("angle-publisher", &["--lcm-url", &url], &dir)?;
     }
-    procs.spawn("lidar-publisher", &["--lcm-url", &url], &dir)?;
+    let mut lidar_args = vec!["--lcm-url".to_string(), url.clone()];
+    for kv in &args.lidar_set {
+        lidar_args.push("--set".into());
+        lidar_args.push(kv.clone());
+    }
+    let lidar_args: Vec<&str> = lidar_args.iter().map(String::as_str).collect();
+    procs.spawn("lidar-publisher", &lidar_args, &dir)?;
 
     let start = Instant::now();
     let measure_from = start + Duration::from_secs_f64(args.warmup);
     let measure_to = measure_from + Duration::from_secs_f64(args.seconds);
     let mut last_check = Instant::now();
+    let mut cpu_from = None;
     while Instant::now() < measure_to {
         lcm.handle_timeout(Duration::from_millis(50))
             .map_err(|e| e.to_string())?;
+        if cpu_from.is_none() && Instant::now() >= measure_from {
+            cpu_from = Some((Instant::now(), procs.cpu_times()));
+        }
         if last_check.elapsed() > Duration::from_secs(1) {
             procs.check_running()?;
             last_check = Instant::now();
         }
     }
+    let cpu_to = (Instant::now(), procs.cpu_times());
     let load_end = load_average();
     // The publisher stops; the last frames' statuses may still come.
     procs.stop("lidar-publisher");
@@ -313,29 +369,42 @@ fn run(args: &Args) -> Result<(), String> {
         .iter()
         .filter(|f| f.2 >= measure_from && f.2 < measure_to)
         .collect();
-    let status_of: HashMap<i64, (i8, Instant)> = seen
+    let status_of: HashMap<i64, (i8, Instant, i32, i64)> = seen
         .statuses
         .iter()
         .filter(|s| s.0 != 0)
-        .map(|s| (s.0, (s.1, s.2)))
+        .map(|s| (s.0, (s.1, s.2, s.3, s.4)))
         .collect();
+    // From the frame's stamp (the instant the publisher publishes it) to the status's stamp (its
+    // publication by the detector): both from this machine's clock, no listener in between.
+    let mut stamp_to_stamp = Vec::new();
     let mut lat = Vec::new();
+    let mut processing = Vec::new();
+    let mut rest = Vec::new();
     let mut missed = 0usize;
     let mut early = 0usize;
     let mut states: HashMap<i8, usize> = HashMap::new();
     for f in &window {
         match status_of.get(&f.0) {
-            Some(&(state, at)) => {
+            Some(&(state, at, proc_us, status_utime)) => {
+                stamp_to_stamp.push(Duration::from_micros((status_utime - f.0).max(0) as u64));
                 *states.entry(state).or_default() += 1;
                 if at < f.2 {
                     early += 1;
                 }
-                lat.push(at.saturating_duration_since(f.2));
+                let l = at.saturating_duration_since(f.2);
+                let p = Duration::from_micros(proc_us.max(0) as u64);
+                lat.push(l);
+                processing.push(p);
+                rest.push(l.saturating_sub(p));
             }
             None => missed += 1,
         }
     }
     lat.sort();
+    processing.sort();
+    rest.sort();
+    stamp_to_stamp.sort();
     let n = window.len();
     let span = match (window.first(), window.last()) {
         (Some(a), Some(b)) if n > 1 => b.2.duration_since(a.2).as_secs_f64(),
@@ -425,6 +494,48 @@ fn run(args: &Args) -> Result<(), String> {
                 String::new()
             }
         );
+    }
+    let quartet = |v: &[Duration]| {
+        format!(
+            "p50 {}, p90 {}, p99 {}, max {}",
+            ms(percentile(v, 50.0)),
+            ms(percentile(v, 90.0)),
+            ms(percentile(v, 99.0)),
+            ms(*v.last().unwrap_or(&Duration::ZERO))
+        )
+    };
+    if !processing.is_empty() {
+        println!(
+            "detector processing (processing_us, {} frames): {}",
+            processing.len(),
+            quartet(&processing)
+        );
+        println!(
+            "latency minus processing (transport, decoding, scheduling): {}",
+            quartet(&rest)
+        );
+        println!(
+            "frame utime -> status utime (publisher's stamp to detector's stamp, same clock): {}",
+            quartet(&stamp_to_stamp)
+        );
+    }
+    if let Some((t_from, from)) = cpu_from {
+        let wall = cpu_to.0.duration_since(t_from).as_secs_f64().max(1e-9);
+        let parts: Vec<String> = cpu_to
+            .1
+            .iter()
+            .map(|(name, to)| {
+                let before = from.iter().find(|f| &f.0 == name).and_then(|f| f.1);
+                match (before, to) {
+                    (Some(a), Some(b)) => format!(
+                        "{name} {:.0} %",
+                        100.0 * b.saturating_sub(a).as_secs_f64() / wall
+                    ),
+                    _ => format!("{name} ?"),
+                }
+            })
+            .collect();
+        println!("CPU in the window (100 % = one core): {}", parts.join(", "));
     }
     println!("load average at the end: {load_end}");
     let _ = std::fs::remove_dir_all(&dir);
