@@ -26,8 +26,9 @@
 //!    it on rays crossing it within `pierce_radius` of the foot).
 //!
 //! The sample's signed distance to the plane (negative = beyond the surface, inside the rock)
-//! minus `margin + rms_factor * rms` (how far rock may stand out of its plane unseen) is a
-//! *hidden clearance*. The detector reports the smallest of the observed, model and hidden
+//! minus `margin + rms_factor * rms` (how far rock may stand out of its plane unseen) minus
+//! `extrapolation_factor` times the distance from the foot to the nearest seen point of the
+//! surface (what is unknown grows with how far the surface is carried) is a *hidden clearance*. The detector reports the smallest of the observed, model and hidden
 //! clearances; the hidden one is an inference, not a measurement, and the result says which one
 //! decided (`Basis::Hidden`, status part `tunnel_hidden`).
 //!
@@ -90,6 +91,12 @@ pub struct ShadowConfig {
     pub pierce_radius: f64,
     /// See `pierce_radius`. Default 3.
     pub pierce_count: usize,
+    /// The clearance is lowered by this much per metre between the foot and the nearest seen
+    /// point of its surface (metres per metre): the farther a surface is carried into the
+    /// shadow, the less is known of its bumps (a rough wall bulges 5-10 cm over a metre).
+    /// Default 0.0.
+    #[serde(default)]
+    pub extrapolation_factor: f64,
     /// A surface continued from one side only reaches at most this far from its nearest seen
     /// point (metres). Default 1.0.
     pub max_extrapolation: f64,
@@ -113,6 +120,7 @@ impl Default for ShadowConfig {
             pierce_radius: 1.5,
             pierce_count: 3,
             max_extrapolation: 1.0,
+            extrapolation_factor: 0.0,
         }
     }
 }
@@ -206,21 +214,28 @@ pub fn hidden_clearance(
         if !hidden_by(hull, &foot) {
             continue;
         }
-        let clearance = d - cfg.margin - cfg.rms_factor * rms;
+        // How far the surface is carried from where it was seen: its nearest inlier to the foot.
+        around.retain(|q| n.dot(&(q - c)).abs() <= cfg.inlier_distance);
+        let reach_seen = around
+            .iter()
+            .map(|q| (q - foot.coords).norm_squared())
+            .fold(f64::INFINITY, f64::min)
+            .sqrt();
+        let clearance = d
+            - cfg.margin
+            - cfg.rms_factor * rms
+            - cfg.extrapolation_factor * reach_seen.min(cfg.max_extrapolation);
         if best.is_some_and(|b| clearance >= b.clearance) {
             continue;
         }
         // Interpolated (the same surface seen all around the foot), or continued from one side.
-        around.retain(|q| n.dot(&(q - c)).abs() <= cfg.inlier_distance);
         if largest_gap(&around, &foot.coords, &n) > max_gap {
             // From one side only, the surface is trusted up to contact, not through the bucket
             // (past a wall's edge, a truck's side wall under the bucket, its plane goes on
             // through the air where the bucket is), not far, and not where the sensor saw
             // through it.
             if hull.points().iter().any(|v| n.dot(&(v.coords - c)) < 0.0)
-                || !around
-                    .iter()
-                    .any(|q| (q - foot.coords).norm_squared() <= x2)
+                || reach_seen * reach_seen > x2
                 || pierced(seen, &c, &n, &foot.coords, cfg) >= cfg.pierce_count
             {
                 continue;

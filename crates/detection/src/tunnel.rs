@@ -248,6 +248,10 @@ impl TunnelConfig {
             ("shadow.min_extent", self.shadow.min_extent),
             ("shadow.margin", self.shadow.margin),
             ("shadow.rms_factor", self.shadow.rms_factor),
+            (
+                "shadow.extrapolation_factor",
+                self.shadow.extrapolation_factor,
+            ),
         ] {
             if !value.is_finite() || value < 0.0 {
                 return Err(ConfigError::NotAMargin { name, value });
