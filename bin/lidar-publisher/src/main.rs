@@ -2,12 +2,17 @@
 //! (default) or from a folder of recorded PCD/PLY scans (`--scans DIR`).
 //!
 //! Simulated scans follow the shared time model of `sim_setup.rs`: a scan is stamped at an
-//! epoch-aligned instant (k / rate), shows the scene as it is at that instant, is computed ahead
-//! and published when the instant comes. When computing falls behind, the late instants are
-//! skipped (counted, warned about, the heartbeat turns DEGRADED) rather than published late.
+//! epoch-aligned instant (k / rate), shows the scene as it is at that instant, is computed and
+//! encoded before that instant and published when it comes. By default the computation starts
+//! just in time (`schedule.rs`: a lead adapted to the recent compute times), not right after the
+//! previous publication, so the simulator does not take the cores while a detector processes
+//! the scan just published; `publishers.lidar_schedule = "ahead"` restores the old behaviour.
+//! When computing falls behind, the late instants are skipped (counted, warned about, the
+//! heartbeat turns DEGRADED) rather than published late.
 //! `--out FILE` writes the scans into an LCM log instead, as fast as they can be computed.
 
 mod scans;
+mod schedule;
 mod sim_setup;
 
 use std::path::PathBuf;
@@ -24,6 +29,7 @@ use lhd_msgs::PointCloud;
 use lhd_msgs::channels::LIDAR_POINTS;
 use lhd_sim::{Frame, Hit};
 
+use crate::schedule::{ScheduleConfig, Scheduler};
 use crate::sim_setup::{LogOut, SimArgs, next_slot, sleep_until};
 
 const PROGRAM: &str = "lidar-publisher";
@@ -105,14 +111,17 @@ fn run(cli: Cli) -> Result<()> {
     {
         bail!("--rate must be in (0, 1000] Hz");
     }
-    if let Some(dir) = cli.scans.clone() {
-        return run_scans(&cli, &dir);
-    }
     let extra: Vec<String> = cli
         .rate
         .map(|r| format!("lidar.rate_hz={r}"))
         .into_iter()
         .collect();
+    let (mut table, path) = sim_setup::config_table(&cli.common, &extra)?;
+    let schedule =
+        ScheduleConfig::take_from(&mut table).with_context(|| format!("{}", path.display()))?;
+    if let Some(dir) = cli.scans.clone() {
+        return run_scans(&cli, &dir, schedule);
+    }
     let setup = sim_setup::load(&cli.common, &cli.sim, &extra)?;
     tracing::info!(
         "{} rays per scan at {} Hz",
@@ -121,7 +130,7 @@ fn run(cli: Cli) -> Result<()> {
     );
     match &cli.sim.out {
         Some(out) => offline(&cli, &setup, out),
-        None => live(&cli, &setup),
+        None => live(&cli, &setup, schedule),
     }
 }
 
@@ -174,6 +183,10 @@ struct Stats {
     errors: i64,
     compute_sum: Duration,
     computed: u64,
+    /// Scans ready only after their instant, the worst lateness (µs), the current lead (µs).
+    late: i64,
+    worst_late_us: i64,
+    lead_us: i64,
     last_report: Instant,
     last_warn: Option<Instant>,
 }
@@ -189,6 +202,9 @@ impl Stats {
             errors: 0,
             compute_sum: Duration::ZERO,
             computed: 0,
+            late: 0,
+            worst_late_us: 0,
+            lead_us: 0,
             last_report: Instant::now(),
             last_warn: None,
         }
@@ -197,6 +213,12 @@ impl Stats {
     fn behind(&mut self) -> bool {
         let warmed_up = self.rate.total() as f64 > self.target_hz * 3.0;
         warmed_up && self.rate.rate_hz() < self.warn_fraction * self.target_hz
+    }
+
+    fn schedule(&mut self, s: &Scheduler) {
+        self.late = s.late;
+        self.worst_late_us = s.worst_late_us;
+        self.lead_us = s.lead_us();
     }
 
     fn after_publish(&mut self, lcm: &lcm::Lcm, points: usize) {
@@ -208,6 +230,8 @@ impl Stats {
         self.hb.set_counter("points_last_scan", points as i64);
         self.hb
             .set_counter("compute_us_mean", (mean_ms * 1e3) as i64);
+        self.hb.set_counter("late_scans", self.late);
+        self.hb.set_counter("lead_us", self.lead_us);
         let (health, detail) = if behind {
             (
                 Health::Degraded,
@@ -239,9 +263,11 @@ impl Stats {
         }
         if self.last_report.elapsed() > Duration::from_secs(10) {
             tracing::info!(
-                "{} scans published, {rate:.2} Hz (target {:.1}), {mean_ms:.1} ms per scan, {} skipped, {} errors",
+                "{} scans published, {rate:.2} Hz (target {:.1}), {mean_ms:.1} ms per scan, lead {:.1} ms, {} late, {} skipped, {} errors",
                 self.hb.published,
                 self.target_hz,
+                self.lead_us as f64 / 1e3,
+                self.late,
                 self.skipped,
                 self.errors
             );
@@ -252,16 +278,51 @@ impl Stats {
     fn summary(&mut self) {
         let mean_ms = self.compute_sum.as_secs_f64() * 1e3 / self.computed.max(1) as f64;
         eprintln!(
-            "{PROGRAM}: {} scans published, {:.2} Hz at the end, {mean_ms:.1} ms per scan, {} skipped, {} publish errors",
+            "{PROGRAM}: {} scans published, {:.2} Hz at the end, {mean_ms:.1} ms per scan, lead {:.1} ms, {} ready late (worst {:.1} ms), {} skipped, {} publish errors",
             self.hb.published,
             self.rate.rate_hz(),
+            self.lead_us as f64 / 1e3,
+            self.late,
+            self.worst_late_us as f64 / 1e3,
             self.skipped,
             self.errors
         );
     }
 }
 
-fn live(cli: &Cli, setup: &sim_setup::Setup) -> Result<()> {
+/// Encodes a message before its instant, so that publishing it is only the sending.
+fn encode(msg: &PointCloud, stats: &mut Stats, seq: i64) -> Option<Vec<u8>> {
+    match lcm::Message::encode(msg) {
+        Ok(d) => Some(d),
+        Err(e) => {
+            stats.errors += 1;
+            tracing::warn!("scan {seq} not encoded: {e}");
+            None
+        }
+    }
+}
+
+/// Publishes encoded bytes (if any), counting successes and errors.
+fn publish(lcm: &lcm::Lcm, channel: &str, data: Option<&[u8]>, stats: &mut Stats, what: &str) {
+    let Some(data) = data else { return };
+    match lcm.publish(channel, data) {
+        Ok(()) => {
+            stats.hb.published += 1;
+            stats.rate.tick();
+        }
+        Err(e) => {
+            stats.errors += 1;
+            tracing::warn!("{what} not published: {e}");
+        }
+    }
+}
+
+/// The elapsed time in whole microseconds.
+fn micros(d: Duration) -> i64 {
+    d.as_micros().min(i64::MAX as u128) as i64
+}
+
+fn live(cli: &Cli, setup: &sim_setup::Setup, schedule: ScheduleConfig) -> Result<()> {
     let sim = &setup.sim;
     let lcm = lcm_for(cli, &setup.publishers.lcm_url)?;
     let shutdown = Shutdown::install()?;
@@ -275,6 +336,8 @@ fn live(cli: &Cli, setup: &sim_setup::Setup) -> Result<()> {
         sim.config().lidar.rate_hz,
         setup.publishers.behind_warning_fraction,
     );
+    let mut sched = Scheduler::new(schedule, period);
+    tracing::info!("scan computation scheduled {:?}", sched.policy());
     let mut k = next_slot(start, period);
     let mut seq = 0i64;
     loop {
@@ -282,25 +345,40 @@ fn live(cli: &Cli, setup: &sim_setup::Setup) -> Result<()> {
         if stop_at.is_some_and(|e| stamp > e) || scenario_end.is_some_and(|e| stamp > e) {
             break;
         }
+        // Start computing `lead` before the instant (at once when that is already past).
+        if !sleep_until(sched.start_of(stamp), &shutdown) {
+            break;
+        }
         let c0 = Instant::now();
         let frame = sim.lidar_frame_keyed(setup.timeline.scenario_time(stamp), stamp);
-        let msg = frame_msg(&frame, stamp, seq, cli.with_roles);
-        stats.compute_sum += c0.elapsed();
+        let data = encode(
+            &frame_msg(&frame, stamp, seq, cli.with_roles),
+            &mut stats,
+            seq,
+        );
+        let compute = c0.elapsed();
+        stats.compute_sum += compute;
         stats.computed += 1;
+        let ready = lhd_app::clock::now_utime();
+        tracing::debug!(
+            "scan {seq}: lead {} µs, computed in {} µs, ready {} µs before its instant",
+            sched.lead_us(),
+            micros(compute),
+            stamp - ready
+        );
+        sched.computed(micros(compute), stamp, ready);
         if !sleep_until(stamp, &shutdown) {
             break;
         }
-        match lcm.publish_msg(&cli.channel, &msg) {
-            Ok(()) => {
-                stats.hb.published += 1;
-                stats.rate.tick();
-            }
-            Err(e) => {
-                stats.errors += 1;
-                tracing::warn!("scan {seq} not published: {e}");
-            }
-        }
+        publish(
+            &lcm,
+            &cli.channel,
+            data.as_deref(),
+            &mut stats,
+            &format!("scan {seq}"),
+        );
         seq += 1;
+        stats.schedule(&sched);
         stats.after_publish(&lcm, frame.points.len());
         let now = lhd_app::clock::now_utime();
         let next = k + 1;
@@ -347,9 +425,9 @@ impl ScanReader {
     }
 }
 
-fn run_scans(cli: &Cli, dir: &std::path::Path) -> Result<()> {
+fn run_scans(cli: &Cli, dir: &std::path::Path, schedule: ScheduleConfig) -> Result<()> {
     // The configuration is still read for the [publishers] settings.
-    let (mut config, path): (lhd_sim::SimConfig, PathBuf) = cli.common.load_config("sim.toml")?;
+    let (mut config, path) = sim_setup::load_sim_config(&cli.common, &[])?;
     let publishers = config
         .publishers
         .take()
@@ -406,12 +484,16 @@ fn run_scans(cli: &Cli, dir: &std::path::Path) -> Result<()> {
         rate,
         publishers.behind_warning_fraction,
     );
+    let mut sched = Scheduler::new(schedule, period);
     let mut k = next_slot(start, period);
     let mut seq = 0i64;
     'outer: loop {
         for f in &files {
             let stamp = k * period;
             if stop_at.is_some_and(|e| stamp > e) {
+                break 'outer;
+            }
+            if !sleep_until(sched.start_of(stamp), &shutdown) {
                 break 'outer;
             }
             let c0 = Instant::now();
@@ -421,26 +503,27 @@ fn run_scans(cli: &Cli, dir: &std::path::Path) -> Result<()> {
                 m.num_intensity = i.len() as i32;
                 m.intensity = i;
             }
-            stats.compute_sum += c0.elapsed();
+            let data = encode(&m, &mut stats, seq);
+            let compute = c0.elapsed();
+            stats.compute_sum += compute;
             stats.computed += 1;
+            sched.computed(micros(compute), stamp, lhd_app::clock::now_utime());
             if !sleep_until(stamp, &shutdown) {
                 break 'outer;
             }
-            match lcm.publish_msg(&cli.channel, &m) {
-                Ok(()) => {
-                    stats.hb.published += 1;
-                    stats.rate.tick();
-                }
-                Err(e) => {
-                    stats.errors += 1;
-                    tracing::warn!("scan {} not published: {e}", f.display());
-                }
-            }
+            publish(
+                &lcm,
+                &cli.channel,
+                data.as_deref(),
+                &mut stats,
+                &format!("scan {}", f.display()),
+            );
             seq += 1;
             stats.hb.set_counter("unreadable_files", reader.bad as i64);
             stats
                 .hb
                 .set_counter("nan_points_dropped", reader.nan as i64);
+            stats.schedule(&sched);
             stats.after_publish(&lcm, m.x.len());
             let now = lhd_app::clock::now_utime();
             k = if now >= (k + 1) * period {

@@ -10,9 +10,9 @@
 //! plays the scenario once from its start (holding the last state afterwards) instead of looping.
 //! Messages are stamped at epoch-aligned instants (k * period): 10 Hz scans at 0.0, 0.1, 0.2 s,
 //! truth and truck pose at the same instants, 50 Hz angles at every 20 ms. A scan is computed
-//! ahead and published when its instant comes, so its `utime` is the instant the scene was in
-//! that state. Sensor noise is keyed by the message instant, so every loop has fresh noise and a
-//! given instant is reproducible.
+//! before its instant (lidar-publisher's `schedule.rs` says when) and published when it comes,
+//! so its `utime` is the instant the scene was in that state. Sensor noise is keyed by the
+//! message instant, so every loop has fresh noise and a given instant is reproducible.
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -62,11 +62,50 @@ pub struct Setup {
     pub timeline: Timeline,
 }
 
+/// Keys of `[publishers]` that only lidar-publisher reads (its scan scheduling, see its
+/// `schedule.rs`). `lhd_sim::config::PublishersConfig` does not know them (and rejects unknown
+/// keys), so they are taken out of the table before it is deserialised.
+pub const LIDAR_ONLY_KEYS: [&str; 5] = [
+    "lidar_schedule",
+    "lidar_lead_percentile",
+    "lidar_lead_factor",
+    "lidar_lead_margin_ms",
+    "lidar_lead_window",
+];
+
+/// `sim.toml` (`--config`, else the default file) as a TOML table, with the `--set` overrides
+/// and then `extra` applied; also returns its path.
+pub fn config_table(common: &CommonArgs, extra: &[String]) -> Result<(toml::Table, PathBuf)> {
+    let path = match &common.config {
+        Some(p) => p.clone(),
+        None => lhd_app::config::default_path("sim.toml")?,
+    };
+    let mut set = common.set.clone();
+    set.extend(extra.iter().cloned());
+    let table: toml::Table = lhd_app::config::load(&path, &set)?;
+    Ok((table, path))
+}
+
+/// The simulator configuration (`sim.toml` with the overrides, see [`config_table`]), without
+/// the [`LIDAR_ONLY_KEYS`].
+pub fn load_sim_config(common: &CommonArgs, extra: &[String]) -> Result<(SimConfig, PathBuf)> {
+    let (mut table, path) = config_table(common, extra)?;
+    if let Some(toml::Value::Table(p)) = table.get_mut("publishers") {
+        for k in LIDAR_ONLY_KEYS {
+            p.remove(k);
+        }
+    }
+    let config: SimConfig = toml::Value::Table(table)
+        .try_into()
+        .map_err(|e| anyhow::anyhow!("{}: {}", path.display(), e.to_string().trim_end()))
+        .context("invalid configuration")?;
+    tracing::info!("configuration: {}", path.display());
+    Ok((config, path))
+}
+
 /// Loads `sim.toml` (with `--set`; `extra` overrides are applied after them) and the scenario.
 pub fn load(common: &CommonArgs, args: &SimArgs, extra: &[String]) -> Result<Setup> {
-    let mut common = common.clone();
-    common.set.extend(extra.iter().cloned());
-    let (mut config, config_path): (SimConfig, PathBuf) = common.load_config("sim.toml")?;
+    let (mut config, config_path) = load_sim_config(common, extra)?;
     let publishers = config
         .publishers
         .take()
