@@ -10,12 +10,19 @@
 //! refinement `lhd_pointcloud::refine::closest_original_pair`.
 //!
 //! `cargo bench -p tunnel-detector --bench detector`
+//!
+//! For instruction counts (repeatable on a loaded machine), `DETECTOR_REPEAT=N` skips criterion
+//! and runs `N` times whatever `DETECTOR_ONLY` names (`stages`, `paper`, `kinematic`; default all),
+//! e.g. `DETECTOR_REPEAT=5 DETECTOR_ONLY=kinematic valgrind --tool=callgrind target/release/deps/detector-*`,
+//! then `callgrind_annotate --inclusive=yes` and divide by `N`.
 
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use criterion::{Criterion, criterion_group, criterion_main};
-use lhd_detection::tunnel::{BucketPose, MachineModel, Mode, TunnelConfig, TunnelDetector};
+use criterion::{Criterion, criterion_group};
+use lhd_detection::tunnel::{
+    BucketPose, MachineModel, Mode, Prediction, TunnelConfig, TunnelDetector,
+};
 use lhd_kinematics::{Inclinations, MachineConfig};
 use lhd_sim::{Scenario, ScenarioFile, SimConfig, Simulation};
 
@@ -34,28 +41,75 @@ fn thread_cpu() -> Duration {
     )
 }
 
-fn bench(c: &mut Criterion) {
-    let cfg: SimConfig = read("sim.toml");
-    let file: ScenarioFile = read("scenarios/wall_left.toml");
-    let sc = Scenario::new(file, cfg.scene.truck_pose).unwrap();
-    let sim = Simulation::new(cfg, sc, 7).unwrap();
-    let frame = sim.lidar_frame(0.0);
-    let s = sim.inclinations(0.0);
-    let incl = Inclinations {
-        boom: s.boom,
-        bucket: s.bucket,
-        chassis_pitch: s.pitch,
-        chassis_roll: s.roll,
+/// The default simulated frame (its points) and the predicted machine at its time. With
+/// `DETECTOR_FRAME_CACHE=FILE` the points and inclinations are read from `FILE` when it exists,
+/// else simulated and written there (so that runs under valgrind skip the simulator's setup).
+fn setup() -> (Vec<[f32; 3]>, Prediction) {
+    let cache = std::env::var("DETECTOR_FRAME_CACHE").ok();
+    let cached = cache.as_ref().and_then(|p| std::fs::read(p).ok());
+    let (points, incl) = match cached {
+        Some(b) => {
+            let f = |i: usize| f64::from_le_bytes(b[8 * i..8 * i + 8].try_into().unwrap());
+            let incl = Inclinations {
+                boom: f(0),
+                bucket: f(1),
+                chassis_pitch: f(2),
+                chassis_roll: f(3),
+            };
+            let points = b[32..]
+                .chunks_exact(12)
+                .map(|c| {
+                    [0, 1, 2].map(|k| f32::from_le_bytes(c[4 * k..4 * k + 4].try_into().unwrap()))
+                })
+                .collect();
+            (points, incl)
+        }
+        None => {
+            let cfg: SimConfig = read("sim.toml");
+            let file: ScenarioFile = read("scenarios/wall_left.toml");
+            let sc = Scenario::new(file, cfg.scene.truck_pose).unwrap();
+            let sim = Simulation::new(cfg, sc, 7).unwrap();
+            let frame = sim.lidar_frame(0.0);
+            let s = sim.inclinations(0.0);
+            let incl = Inclinations {
+                boom: s.boom,
+                bucket: s.bucket,
+                chassis_pitch: s.pitch,
+                chassis_roll: s.roll,
+            };
+            eprintln!(
+                "default simulated frame: {} rays, {} returns",
+                frame.rays,
+                frame.points.len()
+            );
+            if let Some(p) = &cache {
+                let mut b = Vec::new();
+                for x in [
+                    incl.boom,
+                    incl.bucket,
+                    incl.chassis_pitch,
+                    incl.chassis_roll,
+                ] {
+                    b.extend_from_slice(&x.to_le_bytes());
+                }
+                for q in &frame.points {
+                    for x in q {
+                        b.extend_from_slice(&x.to_le_bytes());
+                    }
+                }
+                std::fs::write(p, b).unwrap();
+            }
+            (frame.points, incl)
+        }
     };
     let model = MachineModel::from_config(&read::<MachineConfig>("machine.toml")).unwrap();
     let prediction = model.predict(&incl).unwrap();
-    eprintln!(
-        "default simulated frame: {} rays, {} returns",
-        frame.rays,
-        frame.points.len()
-    );
+    (points, prediction)
+}
 
-    stages(c, &frame.points);
+fn bench(c: &mut Criterion) {
+    let (points, prediction) = setup();
+    stages(c, &points);
 
     let mut grp = c.benchmark_group("detector_default_sim_frame");
     for mode in [Mode::Paper, Mode::Kinematic] {
@@ -68,21 +122,21 @@ fn bench(c: &mut Criterion) {
             Mode::Paper => BucketPose::NotUsed,
             Mode::Kinematic => BucketPose::Predicted(&prediction),
         };
-        let r = det.judge(&frame.points, pose);
+        let r = det.judge(&points, pose);
         eprintln!(
             "{mode:?}: {} clearance {:.3}; counts {:?}; stage times {:?}",
             r.state, r.clearance, r.counts, r.times
         );
         let name = format!("{mode:?}").to_lowercase();
         grp.bench_function(format!("{name}/wall"), |b| {
-            b.iter(|| det.judge(&frame.points, pose))
+            b.iter(|| det.judge(&points, pose))
         });
         grp.bench_function(format!("{name}/cpu"), |b| {
             b.iter_custom(|iters| {
                 let t0 = thread_cpu();
                 let w0 = Instant::now();
                 for _ in 0..iters {
-                    std::hint::black_box(det.judge(&frame.points, pose));
+                    std::hint::black_box(det.judge(&points, pose));
                 }
                 let cpu = thread_cpu() - t0;
                 // getrusage ticks coarsely on some kernels: never report less than nothing.
@@ -127,8 +181,12 @@ fn stages(c: &mut Criterion, raw: &[[f32; 3]]) {
         refined.point_pairs
     );
     let mut grp = c.benchmark_group("stages_default_sim_frame");
-    grp.bench_function("range_filter", |b| b.iter(|| range_filter(raw, 7.0)));
-    grp.bench_function("voxel_grid", |b| b.iter(|| voxel_grid(&f.points, 0.1)));
+    grp.bench_function("range_filter", |b| {
+        b.iter(|| range_filter(raw, d.max_range))
+    });
+    grp.bench_function("voxel_grid", |b| {
+        b.iter(|| voxel_grid(&f.points, d.voxel_leaf))
+    });
     grp.bench_function("voxel_members", |b| b.iter(|| g.members()));
     grp.bench_function("dbscan", |b| b.iter(|| dbscan(&g.centroids, &params)));
     grp.bench_function("voxel_closest_pair", |b| {
@@ -140,5 +198,112 @@ fn stages(c: &mut Criterion, raw: &[[f32; 3]]) {
     grp.finish();
 }
 
+/// `DETECTOR_REPEAT=N`: every stage and the whole detector `N` times, no criterion.
+fn repeat(n: usize) {
+    let only = std::env::var("DETECTOR_ONLY").unwrap_or_default();
+    let (points, prediction) = setup();
+    let pts = &points;
+    if only.is_empty() || only == "stages" {
+        use lhd_pointcloud::nearest::closest_pair_indexed;
+        use lhd_pointcloud::refine::closest_original_pair;
+        use lhd_pointcloud::{NearestIndex, dbscan, range_filter, voxel_grid};
+        let d = TunnelConfig::default();
+        let names = [
+            "range_filter",
+            "voxel_grid",
+            "voxel_members",
+            "dbscan",
+            "voxel_closest_pair",
+            "closest_original_pair",
+        ];
+        let mut times: Vec<Vec<Duration>> = vec![Vec::new(); names.len()];
+        for _ in 0..n {
+            let mut lap = {
+                let mut t = Instant::now();
+                let times = &mut times;
+                move |k: usize| {
+                    times[k].push(t.elapsed());
+                    t = Instant::now();
+                }
+            };
+            let f = range_filter(pts, d.max_range).unwrap();
+            lap(0);
+            let g = voxel_grid(&f.points, d.voxel_leaf).unwrap();
+            lap(1);
+            let members = g.members();
+            lap(2);
+            let cl = dbscan(&g.centroids, &d.dbscan).unwrap();
+            lap(3);
+            let ids =
+                |k: i32| -> Vec<usize> { (0..g.len()).filter(|&v| cl.labels()[v] == k).collect() };
+            let (tunnel, bucket) = (ids(0), ids(1));
+            let tc: Vec<[f32; 3]> = tunnel.iter().map(|&v| g.centroids[v]).collect();
+            let bc: Vec<[f32; 3]> = bucket.iter().map(|&v| g.centroids[v]).collect();
+            lap(4);
+            let index = NearestIndex::new(&tc);
+            let pair = closest_pair_indexed(&bc, &index).unwrap();
+            lap(4);
+            let seed = Some((pair.query_index, pair.target_index));
+            std::hint::black_box(closest_original_pair(
+                &g, &members, &f.points, &bucket, &tunnel, &index, seed,
+            ));
+            lap(5);
+        }
+        for (name, t) in names.iter().zip(&mut times) {
+            if name == &"voxel_closest_pair" {
+                // Two laps per run: the cluster gathering (not a stage), then the pair.
+                *t = t.iter().skip(1).step_by(2).copied().collect();
+            }
+            t.sort();
+            eprintln!(
+                "{name}: min {:.1} us, median {:.1} us",
+                t[0].as_secs_f64() * 1e6,
+                t[t.len() / 2].as_secs_f64() * 1e6
+            );
+        }
+    }
+    for mode in [Mode::Paper, Mode::Kinematic] {
+        let name = format!("{mode:?}").to_lowercase();
+        if !(only.is_empty() || only == name) {
+            continue;
+        }
+        let det = TunnelDetector::new(TunnelConfig {
+            mode,
+            ..TunnelConfig::default()
+        })
+        .unwrap();
+        let pose = match mode {
+            Mode::Paper => BucketPose::NotUsed,
+            Mode::Kinematic => BucketPose::Predicted(&prediction),
+        };
+        let mut t = Vec::new();
+        for _ in 0..n {
+            let t0 = Instant::now();
+            let r = std::hint::black_box(det.judge(pts, pose));
+            t.push(t0.elapsed());
+            if t.len() == 1 {
+                eprintln!("{name}: {} {:.6} {:?}", r.state, r.clearance, r.times);
+            }
+        }
+        t.sort();
+        eprintln!(
+            "{name} judge: min {:.1} us, median {:.1} us",
+            t[0].as_secs_f64() * 1e6,
+            t[t.len() / 2].as_secs_f64() * 1e6
+        );
+    }
+}
+
 criterion_group!(benches, bench);
-criterion_main!(benches);
+
+fn main() {
+    if let Some(n) = std::env::var("DETECTOR_REPEAT")
+        .ok()
+        .and_then(|s| s.parse().ok())
+    {
+        repeat(n);
+        return;
+    }
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}

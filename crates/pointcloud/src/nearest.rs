@@ -132,8 +132,7 @@ impl NearestIndex {
             return None;
         }
         let h = self.h;
-        let qc = [0, 1, 2]
-            .map(|k| (((q[k] as f64 - self.origin[k]) / h).floor()).clamp(-1e15, 1e15) as i64);
+        let qc = [0, 1, 2].map(|k| floor_clamped((q[k] as f64 - self.origin[k]) / h, -1e15, 1e15));
         let outside = (0..3)
             .map(|k| (-qc[k]).max(qc[k] - (self.dims[k] - 1)).max(0))
             .max()
@@ -207,12 +206,18 @@ impl NearestIndex {
         // The cell range a hair wider than r: rounding never hides a point at distance r.
         let rr = r * (1.0 + 1e-9) + 1e-12;
         let lo = [0, 1, 2].map(|k| {
-            (((q[k] as f64 - rr - self.origin[k]) / h).floor())
-                .clamp(0.0, (self.dims[k] - 1) as f64) as i64
+            floor_clamped(
+                (q[k] as f64 - rr - self.origin[k]) / h,
+                0.0,
+                (self.dims[k] - 1) as f64,
+            )
         });
         let hi = [0, 1, 2].map(|k| {
-            (((q[k] as f64 + rr - self.origin[k]) / h).floor())
-                .clamp(-1.0, (self.dims[k] - 1) as f64) as i64
+            floor_clamped(
+                (q[k] as f64 + rr - self.origin[k]) / h,
+                -1.0,
+                (self.dims[k] - 1) as f64,
+            )
         });
         for x in lo[0]..=hi[0] {
             for y in lo[1]..=hi[1] {
@@ -236,6 +241,16 @@ impl NearestIndex {
     pub fn heap_bytes(&self) -> usize {
         self.offsets.capacity() * 4 + self.points.capacity() * 12 + self.ids.capacity() * 4
     }
+}
+
+/// `floor(v)` clamped to `[lo, hi]` (integers, `|lo|, |hi| <= 2^52`), without the libm call
+/// `f64::floor` is on baseline x86-64: the same value as `v.floor().clamp(lo, hi) as i64` for
+/// every `v` that is not NaN.
+#[inline(always)]
+fn floor_clamped(v: f64, lo: f64, hi: f64) -> i64 {
+    let c = v.clamp(lo, hi);
+    let t = c as i64;
+    t - ((t as f64) > c) as i64
 }
 
 /// A query's nearest neighbour.
@@ -266,11 +281,30 @@ pub struct ClosestPair {
 
 /// The closest pair between `queries` and the points of `index`, over all queries (ties: the
 /// lowest query index). `None` when either set is empty.
+///
+/// The queries are first searched within radii of a few cells of the index (a query's search
+/// is then a handful of cells instead of shells out to the nearest target of the first queries),
+/// and only when no pair lies that close with no radius. A nearest neighbour within a radius is
+/// the same point as without it whenever it lies within that radius, so the result is the
+/// same as one unbounded pass.
 pub fn closest_pair_indexed(queries: &[Point], index: &NearestIndex) -> Option<ClosestPair> {
+    if queries.is_empty() || index.is_empty() {
+        return None;
+    }
+    for r0 in [index.h, 4.0 * index.h, f64::INFINITY] {
+        if let Some(p) = closest_pair_within(queries, index, r0) {
+            return Some(p);
+        }
+    }
+    None
+}
+
+/// [`closest_pair_indexed`] among the pairs within distance `r0` (inclusive).
+fn closest_pair_within(queries: &[Point], index: &NearestIndex, r0: f64) -> Option<ClosestPair> {
     let mut best: Option<ClosestPair> = None;
     for (qi, q) in queries.iter().enumerate() {
         // Only a strictly closer target matters: search within the best distance so far.
-        let r = best.map_or(f64::INFINITY, |b| b.distance);
+        let r = best.map_or(r0, |b| b.distance);
         if let Some(n) = index.nearest_within(q, r)
             && best.is_none_or(|b| n.distance < b.distance)
         {
@@ -331,6 +365,35 @@ mod tests {
         assert_eq!(pts[far.index], [0.05, 3.0, 2.0]);
         assert!(idx.nearest_within(&[-100.0, 3.0, 2.0], 99.0).is_none());
         assert!(idx.nearest_within(&[-1.0, 3.0, 2.0], 1.06).is_some());
+    }
+
+    #[test]
+    fn floor_clamped_is_floor_then_clamp() {
+        for v in [
+            -1e300,
+            -1e16,
+            -2.5,
+            -2.0,
+            -1e-300,
+            -0.0,
+            0.0,
+            0.3,
+            1.0,
+            2.9999999,
+            1e15,
+            5e15,
+            1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ] {
+            for (lo, hi) in [(-1e15, 1e15), (0.0, 7.0), (-1.0, 7.0), (0.0, 0.0)] {
+                assert_eq!(
+                    floor_clamped(v, lo, hi),
+                    v.floor().clamp(lo, hi) as i64,
+                    "{v} in [{lo}, {hi}]"
+                );
+            }
+        }
     }
 
     #[test]

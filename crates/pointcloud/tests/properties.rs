@@ -202,6 +202,37 @@ proptest! {
             (f, s) => prop_assert!(false, "fast {:?} vs reference {:?}", f, s),
         }
     }
+
+    /// The radius-seeded closest pair is the one unbounded pass over the queries (the same
+    /// distance, query, target and tie-breaking), for several cell sizes of the index.
+    #[test]
+    fn closest_pair_indexed_equals_one_unbounded_pass(
+        a in cloud(),
+        b in cloud(),
+        shift in prop::array::uniform3(-3.0f32..3.0),
+        cell in prop_oneof![Just(0.25), Just(0.1), Just(0.05), 0.02f64..2.0],
+    ) {
+        // Shifted targets: the closest pair is sometimes beyond the first radii, sometimes
+        // within them.
+        let b: Vec<Point> = b.iter().map(|p| [p[0] + shift[0], p[1] + shift[1], p[2] + shift[2]]).collect();
+        let index = NearestIndex::with_cell(&b, cell);
+        let mut want: Option<lhd_pointcloud::ClosestPair> = None;
+        for (qi, q) in a.iter().enumerate() {
+            let r = want.map_or(f64::INFINITY, |w| w.distance);
+            if let Some(n) = index.nearest_within(q, r)
+                && want.is_none_or(|w| n.distance < w.distance)
+            {
+                want = Some(lhd_pointcloud::ClosestPair {
+                    distance: n.distance,
+                    query_index: qi,
+                    target_index: n.index,
+                    query: *q,
+                    target: n.point,
+                });
+            }
+        }
+        prop_assert_eq!(lhd_pointcloud::nearest::closest_pair_indexed(&a, &index), want);
+    }
 }
 
 proptest! {
