@@ -179,6 +179,45 @@ impl Clustering {
     }
 }
 
+/// What pass 2 reads: core flags, sorted coordinates, input index of each sorted point.
+struct Pass2<'a> {
+    core: &'a [bool],
+    sp: &'a [[f64; 3]],
+    order: &'a [u32],
+}
+
+impl Pass2<'_> {
+    /// The pair (i, j) within eps (sorted indices): join two core points (`ri` is i's root,
+    /// kept current), or offer a core point to its border neighbour.
+    #[inline(always)]
+    fn link(
+        &self,
+        i: usize,
+        j: usize,
+        ri: &mut u32,
+        parent: &mut [u32],
+        best: &mut [(f64, u32, u32)],
+    ) {
+        if self.core[i] {
+            if self.core[j] {
+                let rj = find(parent, j as u32);
+                if rj != *ri {
+                    let lo = (*ri).min(rj);
+                    parent[(*ri).max(rj) as usize] = lo;
+                    *ri = lo;
+                }
+            } else {
+                let d = d2(&self.sp[i], &self.sp[j]);
+                offer(&mut best[j], d, self.order[i], i as u32);
+            }
+        } else if self.core[j] {
+            let d = d2(&self.sp[i], &self.sp[j]);
+            offer(&mut best[i], d, self.order[j], j as u32);
+        }
+    }
+}
+
+#[inline]
 fn find(parent: &mut [u32], mut i: u32) -> u32 {
     while parent[i as usize] != i {
         let p = parent[i as usize];
@@ -234,11 +273,10 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
         ((c[0] as u64 + 1) << (by + bz)) | ((c[1] as u64 + 1) << bz) | (c[2] as u64 + 1)
     };
     let delta = |dx: i64, dy: i64, dz: i64| -> u64 { ((dx << (by + bz)) + (dy << bz) + dz) as u64 };
-    // Points sorted by cell (within a cell, by input index): one sort of `key << idx_bits | i`
-    // when it fits a u64 (the input, voxel centroids in index order, is nearly sorted already),
-    // else the radix sort.
+    // Points sorted by cell (within a cell, by input index), and the key of each sorted point:
+    // one radix sort of `key << idx_bits | i` when it fits a u64, else the general radix sort.
     let idx_bits = 64 - (n as u64).leading_zeros();
-    let order: Vec<u32> = if total_bits + idx_bits <= 64 {
+    let (order, sorted_keys): (Vec<u32>, Vec<u64>) = if total_bits + idx_bits <= 64 {
         let mut packed: Vec<u64> = rel
             .iter()
             .enumerate()
@@ -246,11 +284,17 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
             .collect();
         radix_sort_bits(&mut packed, idx_bits, idx_bits + total_bits);
         let mask = (1u64 << idx_bits) - 1;
-        packed.iter().map(|&k| (k & mask) as u32).collect()
+        packed
+            .iter()
+            .map(|&k| ((k & mask) as u32, k >> idx_bits))
+            .unzip()
     } else {
         let keys_in: Vec<u64> = rel.iter().map(|&c| key_of(c)).collect();
-        keys::radix_order(&keys_in, total_bits)
+        let order = keys::radix_order(&keys_in, total_bits);
+        let sorted = order.iter().map(|&i| keys_in[i as usize]).collect();
+        (order, sorted)
     };
+    drop(rel);
     // Coordinates in f64 once (the distances are then `dist2`'s, bit for bit).
     let sp: Vec<[f64; 3]> = order
         .iter()
@@ -259,40 +303,50 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
     let mut start: Vec<u32> = Vec::new();
     let mut cell_key: Vec<u64> = Vec::new();
     let mut last = u64::MAX; // never a key: keys are padded by one cell
-    for (s, &i) in order.iter().enumerate() {
-        let k = key_of(rel[i as usize]);
+    for (s, &k) in sorted_keys.iter().enumerate() {
         if k != last {
             start.push(s as u32);
             cell_key.push(k);
             last = k;
         }
     }
-    drop(rel);
+    drop(sorted_keys);
     let ncells = cell_key.len();
     start.push(n as u32);
     cell_key.push(u64::MAX); // sentinel: stops the sweeps below
     start.push(n as u32);
 
-    // The forward half of every cell's neighbourhood, as 5 slices of the sorted points: its own
-    // column's next cell (z + 1), and the columns (0, 1), (1, -1), (1, 0), (1, 1), each the cells
-    // z - 1 ..= z + 1 (consecutive in key order). The columns are found by two pointers per
-    // offset sweeping forward once over the sorted keys (`key + delta` increases with the key).
-    let mut fwd: Vec<[(u32, u32); 5]> = vec![[(0, 0); 5]; ncells];
-    for c in 0..ncells {
-        let own_end = if cell_key[c + 1] == cell_key[c] + 1 {
-            start[c + 2]
+    // The forward half of a cell's neighbourhood is 5 slices of the sorted points: the rest of
+    // its own cell with the next cell of its column (z + 1), and the columns (0, 1), (1, -1),
+    // (1, 0), (1, 1), each the cells z - 1 ..= z + 1 (consecutive in key order). The columns
+    // are found by two pointers per offset sweeping forward once over the sorted keys
+    // (`key + delta` increases with the key), during pass 1.
+    let cols_d: [(u64, u64); 4] =
+        [(0, 1), (1, -1), (1, 0), (1, 1)].map(|(dx, dy)| (delta(dx, dy, -1), delta(dx, dy, 1)));
+    let own_end = |c: usize| -> usize {
+        if cell_key[c + 1] == cell_key[c] + 1 {
+            start[c + 2] as usize
         } else {
-            start[c + 1]
-        };
-        fwd[c][0] = (start[c + 1], own_end);
-    }
-    for (o, (dx, dy)) in [(0, 1), (1, -1), (1, 0), (1, 1)].into_iter().enumerate() {
-        let lo_d = delta(dx, dy, -1);
-        let hi_d = delta(dx, dy, 1);
-        let (mut p, mut e) = (0usize, 0usize);
-        for c in 0..ncells {
-            let lo = cell_key[c].wrapping_add(lo_d);
-            let hi = cell_key[c].wrapping_add(hi_d);
+            start[c + 1] as usize
+        }
+    };
+
+    // Pass 1: neighbourhood sizes, each pair once. Branch-free: a mispredicted branch per pair
+    // cost more than the distance itself. The first K forward neighbours of each point are kept
+    // for pass 2 (a fixed K + 1 slots per point, the last one a sink: memory does not grow with
+    // density); the column slices of a cell with a point that has more are kept for pass 2.
+    let mut count = vec![1u32; n];
+    let mut nb = vec![0u32; n * (K + 1)];
+    let mut nfwd = vec![0u8; n];
+    let mut overflow: Vec<(u32, [(u32, u32); 4])> = Vec::new();
+    let mut ptr = [(0usize, 0usize); 4];
+    for c in 0..ncells {
+        let key = cell_key[c];
+        let mut cols = [(0u32, 0u32); 4];
+        for (o, &(lo_d, hi_d)) in cols_d.iter().enumerate() {
+            let (mut p, mut e) = ptr[o];
+            let lo = key.wrapping_add(lo_d);
+            let hi = key.wrapping_add(hi_d);
             while cell_key[p] < lo {
                 p += 1;
             }
@@ -300,49 +354,33 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
             while cell_key[e] <= hi {
                 e += 1;
             }
-            fwd[c][o + 1] = (start[p], start[e]);
+            ptr[o] = (p, e);
+            cols[o] = (start[p], start[e]);
         }
-    }
-    let range = |c: usize| start[c] as usize..start[c + 1] as usize;
-    // Only the non-empty slices, per cell (fewer short loops below).
-    let mut slices: Vec<(u32, u32)> = Vec::with_capacity(2 * ncells);
-    let mut slice_end: Vec<u32> = Vec::with_capacity(ncells);
-    for cols in &fwd {
-        slices.extend(cols.iter().filter(|s| s.0 < s.1));
-        slice_end.push(slices.len() as u32);
-    }
-    drop(fwd);
-    let cell_slices = |c: usize| {
-        let a = if c == 0 { 0 } else { slice_end[c - 1] as usize };
-        &slices[a..slice_end[c] as usize]
-    };
-
-    // Pass 1: neighbourhood sizes, each pair once. Branch-free: a mispredicted branch per pair
-    // cost more than the distance itself. The first K forward neighbours of each point are kept
-    // for pass 2 (a fixed K + 1 slots per point, the last one a sink: memory does not grow with
-    // density; a point with more forward neighbours is searched again in pass 2).
-    let mut count = vec![1u32; n];
-    let mut nb = vec![0u32; n * (K + 1)];
-    let mut nfwd = vec![0u32; n];
-    for c in 0..ncells {
-        let cols = cell_slices(c);
-        let r = range(c);
-        for i in r.clone() {
+        let (a0, own) = (start[c] as usize, own_end(c));
+        let mut spill = false;
+        for i in a0..start[c + 1] as usize {
             let pi = sp[i];
             let mut acc = 0u32;
             let slots = &mut nb[i * (K + 1)..(i + 1) * (K + 1)];
-            let own = (i as u32 + 1, r.end as u32);
-            for &(a, b) in std::iter::once(&own).chain(cols) {
-                let (a, b) = (a as usize, b as usize);
+            let mut scan = |a: usize, b: usize, acc: &mut u32| {
                 for ((q, k), j) in sp[a..b].iter().zip(&mut count[a..b]).zip(a as u32..) {
                     let w = (d2(&pi, q) <= eps2) as u32;
-                    slots[(acc as usize).min(K)] = j;
-                    acc += w;
+                    slots[(*acc as usize).min(K)] = j;
+                    *acc += w;
                     *k += w;
                 }
+            };
+            scan(i + 1, own, &mut acc);
+            for &(a, b) in &cols {
+                scan(a as usize, b as usize, &mut acc);
             }
             count[i] += acc;
-            nfwd[i] = acc;
+            nfwd[i] = acc.min(K as u32 + 1) as u8;
+            spill |= acc as usize > K;
+        }
+        if spill {
+            overflow.push((c as u32, cols));
         }
     }
     let min_pts = params.min_pts.min(u32::MAX as usize) as u32;
@@ -350,27 +388,25 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
     drop(count);
 
     // Pass 2, over the same pairs: core points within eps are joined (union-find), and a border
-    // point keeps its nearest core neighbour (ties: the lower input index).
+    // point keeps its nearest core neighbour (ties: the lower input index), as (squared
+    // distance, input index, sorted index).
     let mut parent: Vec<u32> = (0..n as u32).collect();
-    let mut best: Vec<(f64, u32)> = vec![(f64::INFINITY, u32::MAX); n];
-    let mut link =
-        |i: usize, j: usize, ri: &mut u32, parent: &mut Vec<u32>| match (core[i], core[j]) {
-            (true, true) => {
-                let rj = find(parent, j as u32);
-                if rj != *ri {
-                    let lo = (*ri).min(rj);
-                    parent[(*ri).max(rj) as usize] = lo;
-                    *ri = lo;
-                }
-            }
-            (true, false) => offer(&mut best[j], d2(&sp[i], &sp[j]), order[i]),
-            (false, true) => offer(&mut best[i], d2(&sp[i], &sp[j]), order[j]),
-            (false, false) => {}
-        };
+    let mut best: Vec<(f64, u32, u32)> = vec![(f64::INFINITY, u32::MAX, u32::MAX); n];
+    let st = Pass2 {
+        core: &core,
+        sp: &sp,
+        order: &order,
+    };
+    let mut spilled = overflow.iter().peekable();
     for c in 0..ncells {
-        let cols = cell_slices(c);
-        let r = range(c);
-        for i in r.clone() {
+        let cols = match spilled.peek() {
+            Some(&&(oc, cols)) if oc as usize == c => {
+                spilled.next();
+                Some(cols)
+            }
+            _ => None,
+        };
+        for i in start[c] as usize..start[c + 1] as usize {
             // i's root, kept current as it joins others (most neighbours are already in its set).
             let mut ri = if core[i] {
                 find(&mut parent, i as u32)
@@ -380,13 +416,14 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
             let k = nfwd[i] as usize;
             if k <= K {
                 for &j in &nb[i * (K + 1)..i * (K + 1) + k] {
-                    link(i, j as usize, &mut ri, &mut parent);
+                    st.link(i, j as usize, &mut ri, &mut parent, &mut best);
                 }
                 continue;
             }
+            let cols = cols.expect("the slices of a cell with a spilled point are kept");
             let pi = sp[i];
-            let own = (i as u32 + 1, r.end as u32);
-            for &(a, b) in std::iter::once(&own).chain(cols) {
+            let own = (i as u32 + 1, own_end(c) as u32);
+            for &(a, b) in std::iter::once(&own).chain(&cols) {
                 // The neighbours within eps as a bit mask (branch-free), then only those.
                 let mut base = a as usize;
                 while base < b as usize {
@@ -398,7 +435,7 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
                     while mask != 0 {
                         let j = base + mask.trailing_zeros() as usize;
                         mask &= mask - 1;
-                        link(i, j, &mut ri, &mut parent);
+                        st.link(i, j, &mut ri, &mut parent, &mut best);
                     }
                     base = end;
                 }
@@ -406,69 +443,68 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
         }
     }
     let mut raw = vec![-1i64; n];
-    // Sorted index of each input index, for the border points' core neighbours.
-    let mut pos = vec![0u32; n];
-    for (s, &i) in order.iter().enumerate() {
-        pos[i as usize] = s as u32;
-    }
+    let mut core_orig = vec![false; n];
     for s in 0..n {
         let root = if core[s] {
             Some(s as u32)
-        } else if best[s].1 != u32::MAX {
-            Some(pos[best[s].1 as usize])
+        } else if best[s].2 != u32::MAX {
+            Some(best[s].2)
         } else {
             None
         };
+        let i = order[s] as usize;
         if let Some(j) = root {
-            raw[order[s] as usize] = find(&mut parent, j) as i64;
+            raw[i] = find(&mut parent, j) as i64;
         }
-    }
-    let mut core_orig = vec![false; n];
-    for (s, &i) in order.iter().enumerate() {
-        core_orig[i as usize] = core[s];
+        core_orig[i] = core[s];
     }
     // Peak working set, counted generously (everything as if alive at once).
     let work_bytes = n * 12 // cell coordinates
         + n * 8 // packed sort keys
+        + n * 8 // sorted keys
         + order.capacity() * 4
         + sp.capacity() * 24
         + start.capacity() * 4
         + cell_key.capacity() * 8
-        + ncells * 40 // forward slices before compaction
-        + slices.capacity() * 8
-        + slice_end.capacity() * 4
+        + overflow.capacity() * 36
         + n * 4 // counts
         + nb.capacity() * 4
-        + nfwd.capacity() * 4
+        + nfwd.capacity()
         + parent.capacity() * 4
         + core.capacity()
         + best.capacity() * 16
-        + pos.capacity() * 4
-        + raw.capacity() * 8;
+        + raw.capacity() * 8
+        + core_orig.capacity();
     let mut out = Clustering::from_raw(&raw, core_orig);
     out.work_bytes = work_bytes;
     Ok(out)
 }
 
-/// Stable LSD radix sort of `v` by bits `lo..hi`, 8 bits per pass.
+/// Stable LSD radix sort of `v` by bits `lo..hi`, in as few passes of at most 11 bits as that
+/// takes (two for the default frame's 22 key bits).
 fn radix_sort_bits(v: &mut Vec<u64>, lo: u32, hi: u32) {
+    let bits = hi.saturating_sub(lo);
+    let passes = bits.div_ceil(11).max(1);
+    let digit = bits.div_ceil(passes).max(1);
+    let mask = (1u64 << digit) - 1;
     let mut tmp = vec![0u64; v.len()];
+    let mut count = vec![0usize; (1 << digit) + 1];
     let mut shift = lo;
     while shift < hi {
-        let mut count = [0usize; 257];
+        count.fill(0);
         for &x in v.iter() {
-            count[((x >> shift) & 0xff) as usize + 1] += 1;
+            count[((x >> shift) & mask) as usize + 1] += 1;
         }
-        for d in 0..256 {
+        for d in 0..(1 << digit) {
             count[d + 1] += count[d];
         }
         for &x in v.iter() {
-            let d = ((x >> shift) & 0xff) as usize;
+            let d = ((x >> shift) & mask) as usize;
             tmp[count[d]] = x;
             count[d] += 1;
         }
         std::mem::swap(v, &mut tmp);
-        shift += 8;
+        shift += digit;
     }
 }
 
@@ -482,11 +518,12 @@ fn d2(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     x * x + y * y + z * z
 }
 
-/// A border point's candidate core neighbour: keep the nearer, then the lower input index.
+/// A border point's candidate core neighbour (input index `j`, sorted index `s`): keep the
+/// nearer, then the lower input index.
 #[inline]
-fn offer(best: &mut (f64, u32), d: f64, j: u32) {
-    if (d, j) < *best {
-        *best = (d, j);
+fn offer(best: &mut (f64, u32, u32), d: f64, j: u32, s: u32) {
+    if (d, j) < (best.0, best.1) {
+        *best = (d, j, s);
     }
 }
 
