@@ -27,8 +27,9 @@
 //!
 //! The sample's signed distance to the plane (negative = beyond the surface, inside the rock)
 //! minus `margin + rms_factor * rms` (how far rock may stand out of its plane unseen) minus
-//! `extrapolation_factor` times the distance from the foot to the nearest seen point of the
-//! surface (what is unknown grows with how far the surface is carried) is a *hidden clearance*. The detector reports the smallest of the observed, model and hidden
+//! `extrapolation_factor * e + curvature_allowance * e^2 / 2`, where `e` is the distance from
+//! the foot to the nearest seen point of the surface (what is unknown of a surface grows with
+//! how far it is carried: a tilt error linearly, a bend quadratically) is a *hidden clearance*. The detector reports the smallest of the observed, model and hidden
 //! clearances; the hidden one is an inference, not a measurement, and the result says which one
 //! decided (`Basis::Hidden`, status part `tunnel_hidden`).
 //!
@@ -97,6 +98,11 @@ pub struct ShadowConfig {
     /// Default 0.0.
     #[serde(default)]
     pub extrapolation_factor: f64,
+    /// And by `curvature_allowance * e^2 / 2` for that distance `e` (1/metre): how far a
+    /// surface of this curvature departs from its tangent plane (0.1 = a bulge of 5 cm a metre
+    /// from where the surface was last seen). Default 0.0.
+    #[serde(default)]
+    pub curvature_allowance: f64,
     /// A surface continued from one side only reaches at most this far from its nearest seen
     /// point (metres). Default 1.0.
     pub max_extrapolation: f64,
@@ -121,6 +127,7 @@ impl Default for ShadowConfig {
             pierce_count: 3,
             max_extrapolation: 1.0,
             extrapolation_factor: 0.0,
+            curvature_allowance: 0.0,
         }
     }
 }
@@ -138,6 +145,153 @@ pub struct HiddenSurface {
     pub rms: f64,
     /// Voxels in the fit.
     pub points: usize,
+}
+
+/// Exact Euclidean distance from points to a convex hull (0 inside it), and the closest point
+/// on it: the same values as parry's `distance_to_local_point(p, true)` and
+/// `project_local_point(p, true)` on a [`ConvexPolyhedron`] (which iterate GJK to a tolerance),
+/// in a fraction of the time.
+///
+/// The hull's faces are fanned into triangles. A point with every triangle's plane on its
+/// inner side is inside (distance 0); otherwise the closest point lies on the boundary, so the
+/// distance is the smallest point-triangle distance. A triangle's plane distance `|s|` is a
+/// lower bound of the distance to the triangle, so the triangles facing the point are measured
+/// first and every other one only when `|s|` is below the best so far (which for a point
+/// outside a convex hull never happens): the minimum is exact.
+#[derive(Debug, Clone)]
+pub struct HullDistance {
+    /// Triangles: vertices `a, b, c` and the unit normal pointing out of the hull.
+    tris: Vec<([Vector3<f64>; 3], Vector3<f64>)>,
+}
+
+impl HullDistance {
+    /// The triangles of `hull`'s faces (each face's vertices ordered around its normal and
+    /// fanned from the first).
+    pub fn new(hull: &ConvexPolyhedron) -> Self {
+        let pts = hull.points();
+        let adj = hull.vertices_adj_to_face();
+        let mut tris = Vec::new();
+        for f in hull.faces() {
+            let n = f.normal.into_inner();
+            let a = f.first_vertex_or_edge as usize;
+            let ids = &adj[a..a + f.num_vertices_or_edges as usize];
+            let vs: Vec<Vector3<f64>> = ids.iter().map(|&i| pts[i as usize].coords).collect();
+            let c = vs.iter().sum::<Vector3<f64>>() / vs.len() as f64;
+            let u = (vs[0] - c).normalize();
+            let w = n.cross(&u);
+            let mut ang: Vec<(f64, Vector3<f64>)> = vs
+                .iter()
+                .map(|v| ((v - c).dot(&w).atan2((v - c).dot(&u)), *v))
+                .collect();
+            ang.sort_by(|x, y| x.0.total_cmp(&y.0));
+            for k in 1..ang.len().saturating_sub(1) {
+                let t = [ang[0].1, ang[k].1, ang[k + 1].1];
+                let m = (t[1] - t[0]).cross(&(t[2] - t[0]));
+                let norm = m.norm();
+                if norm > 0.0 {
+                    // Oriented as the face (outwards).
+                    let m = if m.dot(&n) < 0.0 { -m } else { m } / norm;
+                    tris.push((t, m));
+                }
+            }
+        }
+        HullDistance { tris }
+    }
+
+    /// Distance from `p` to the hull, 0 inside.
+    pub fn distance(&self, p: &Point3<f64>) -> f64 {
+        self.closest(p).0
+    }
+
+    /// Distance from `p` to the hull and the closest point of the (solid) hull: `p` itself
+    /// inside.
+    pub fn closest(&self, p: &Point3<f64>) -> (f64, Point3<f64>) {
+        let p = p.coords;
+        let mut s = [0.0f64; 64];
+        let many = self.tris.len() > s.len();
+        let mut inside = true;
+        let mut best = (f64::INFINITY, p);
+        for (k, (t, n)) in self.tris.iter().enumerate() {
+            let sk = n.dot(&(p - t[0]));
+            inside &= sk <= 0.0;
+            if many {
+                // More triangles than the plane buffer: measure the facing ones now.
+                if sk > 0.0 && sk < best.0 {
+                    let q = closest_on_triangle(&p, t);
+                    let d = (p - q).norm();
+                    if d < best.0 {
+                        best = (d, q);
+                    }
+                }
+            } else {
+                s[k] = sk;
+            }
+        }
+        if inside {
+            return (0.0, Point3::from(p));
+        }
+        if !many {
+            for (k, (t, _)) in self.tris.iter().enumerate() {
+                if s[k] > 0.0 && s[k] < best.0 {
+                    let q = closest_on_triangle(&p, t);
+                    let d = (p - q).norm();
+                    if d < best.0 {
+                        best = (d, q);
+                    }
+                }
+            }
+        }
+        for (k, (t, n)) in self.tris.iter().enumerate() {
+            let sk = if many { n.dot(&(p - t[0])) } else { s[k] };
+            if sk <= 0.0 && -sk < best.0 {
+                let q = closest_on_triangle(&p, t);
+                let d = (p - q).norm();
+                if d < best.0 {
+                    best = (d, q);
+                }
+            }
+        }
+        (best.0, Point3::from(best.1))
+    }
+}
+
+/// The point of triangle `t` closest to `p` (Ericson, Real-Time Collision Detection, 5.1.5).
+fn closest_on_triangle(p: &Vector3<f64>, t: &[Vector3<f64>; 3]) -> Vector3<f64> {
+    let (a, b, c) = (t[0], t[1], t[2]);
+    let ab = b - a;
+    let ac = c - a;
+    let ap = p - a;
+    let d1 = ab.dot(&ap);
+    let d2 = ac.dot(&ap);
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = p - b;
+    let d3 = ab.dot(&bp);
+    let d4 = ac.dot(&bp);
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return a + ab * (d1 / (d1 - d3));
+    }
+    let cp = p - c;
+    let d5 = ab.dot(&cp);
+    let d6 = ac.dot(&cp);
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return a + ac * (d2 / (d2 - d6));
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
+    }
+    let denom = 1.0 / (va + vb + vc);
+    a + ab * (vb * denom) + ac * (vc * denom)
 }
 
 /// Samples on the hull's surface: its vertices and points every `step` along its edges.
@@ -221,10 +375,12 @@ pub fn hidden_clearance(
             .map(|q| (q - foot.coords).norm_squared())
             .fold(f64::INFINITY, f64::min)
             .sqrt();
+        let e = reach_seen.min(cfg.max_extrapolation);
         let clearance = d
             - cfg.margin
             - cfg.rms_factor * rms
-            - cfg.extrapolation_factor * reach_seen.min(cfg.max_extrapolation);
+            - cfg.extrapolation_factor * e
+            - 0.5 * cfg.curvature_allowance * e * e;
         if best.is_some_and(|b| clearance >= b.clearance) {
             continue;
         }
@@ -413,6 +569,37 @@ mod tests {
     }
 
     #[test]
+    fn the_farther_a_surface_is_carried_the_lower_the_clearance() {
+        let hull = cube();
+        let base = ShadowConfig {
+            margin: 0.0,
+            ..Default::default()
+        };
+        let pts = wall(0.55, 2.0..6.0, &hull);
+        let h0 = hidden_clearance(&hull, &pts, &pts, &base).unwrap();
+        assert_eq!(h0.clearance, h0.clearance.clamp(0.049, 0.051));
+        let cfg = ShadowConfig {
+            extrapolation_factor: 0.05,
+            curvature_allowance: 0.2,
+            ..base
+        };
+        let h = hidden_clearance(&hull, &pts, &pts, &cfg).unwrap();
+        // The foot's distance to the nearest seen point of the wall (all of it is on the plane).
+        let e = pts
+            .iter()
+            .map(|q| (Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64) - h.foot.coords).norm())
+            .fold(f64::INFINITY, f64::min);
+        assert!(e > 0.1, "the winning foot is deep in the shadow ({e} m)");
+        let want = 0.05 - 0.05 * e - 0.5 * 0.2 * e * e;
+        assert!(
+            (h.clearance - want).abs() < 2e-3,
+            "clearance {} want {want} (e = {e})",
+            h.clearance
+        );
+        assert!(h.clearance < h0.clearance - 0.005);
+    }
+
+    #[test]
     fn a_visible_surface_is_left_to_the_measurement() {
         let hull = cube();
         // A wall in front of the cube (x = 3.3, between the sensor and the cube) is seen, and a
@@ -518,6 +705,63 @@ mod tests {
             (largest_gap(&ring, &Vector3::zeros(), &z) - std::f64::consts::TAU / 12.0).abs() < 1e-9
         );
         assert!(largest_gap(&ring, &Vector3::new(2.0, 0.0, 0.0), &z) > std::f64::consts::PI);
+    }
+
+    /// The default bucket (its profile prism with the tooth tips), turned and moved.
+    fn bucket_hull() -> ConvexPolyhedron {
+        let profile = [
+            (-0.15, 0.95),
+            (-0.15, -0.25),
+            (0.20, -0.40),
+            (1.60, -0.35),
+            (0.90, 0.55),
+        ];
+        let iso =
+            nalgebra::Isometry3::new(Vector3::new(3.2, -0.4, -0.9), Vector3::new(0.1, -0.35, 0.2));
+        let mut v = Vec::new();
+        for y in [-1.5, 1.5] {
+            for (x, z) in profile {
+                v.push(iso * Point3::new(x, y, z));
+            }
+            v.push(iso * Point3::new(1.75, y, -0.35));
+        }
+        ConvexPolyhedron::from_convex_hull(&v).unwrap()
+    }
+
+    #[test]
+    fn hull_distance_matches_parry() {
+        use parry3d_f64::query::PointQuery;
+        let mut s = 987654321u64;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        for hull in [cube(), bucket_hull()] {
+            let hd = HullDistance::new(&hull);
+            let c: Vector3<f64> = hull.points().iter().map(|p| p.coords).sum::<Vector3<f64>>()
+                / hull.points().len() as f64;
+            let mut inside = 0;
+            for k in 0..4000 {
+                // Points near the hull (inside and out), some far, some on its vertices.
+                let scale = [0.5, 1.5, 3.0, 10.0][k % 4];
+                let p = Point3::from(c + Vector3::new(rnd(), rnd(), rnd()) * scale);
+                let want = hull.distance_to_local_point(&p, true);
+                let (got, q) = hd.closest(&p);
+                assert!((got - want).abs() <= 1e-9, "{p:?}: {got} vs parry {want}");
+                // The closest point is on the (solid) hull and at that distance.
+                assert!(hull.distance_to_local_point(&q, true) <= 1e-9);
+                assert!(((p - q).norm() - got).abs() <= 1e-12);
+                let proj = hull.project_local_point(&p, true).point;
+                assert!((proj - q).norm() <= 1e-6, "{p:?}: {q:?} vs parry {proj:?}");
+                inside += (got == 0.0) as usize;
+            }
+            assert!(inside > 100 && inside < 3000, "{inside} inside");
+            for v in hull.points() {
+                assert_eq!(hd.distance(v), 0.0);
+            }
+        }
     }
 
     #[test]

@@ -252,6 +252,10 @@ impl TunnelConfig {
                 "shadow.extrapolation_factor",
                 self.shadow.extrapolation_factor,
             ),
+            (
+                "shadow.curvature_allowance",
+                self.shadow.curvature_allowance,
+            ),
         ] {
             if !value.is_finite() || value < 0.0 {
                 return Err(ConfigError::NotAMargin { name, value });
