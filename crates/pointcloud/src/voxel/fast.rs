@@ -4,9 +4,12 @@
 //! the nearest integer by the `1.5 * 2^23` addition and floored from that, in a flat branch-free
 //! loop over the coordinates that the compiler vectorises (4 lanes on baseline x86-64; no libm
 //! `floor`, no saturating float-to-int conversion). `q` is within `2^-23 |q|` of the quotient
-//! `x / leaf` of the definition, so for `|q| < 4096` the two floors can differ only when `q`
-//! lies within `5e-4` of an integer; such coordinates (and larger or non-finite quotients) are
-//! flagged and take the exact division. Indices in `[-2^20, 2^20)` pack into one 63-bit key with
+//! `x / leaf` of the definition (a little more: `fl32(1 / leaf)` and the product are each
+//! rounded once), so the two floors can differ only when `q` lies within `2^-22 |q|` of an
+//! integer (`2e-5` at 8.5 m with 0.1 m leaves); such coordinates (a zero quotient, and larger
+//! than `4096` or non-finite ones) are flagged and take the exact division. A nonzero `q` below
+//! 1 in magnitude has the sign of `x / leaf` even after underflow, so its floor (0 or -1) is
+//! right. Indices in `[-2^20, 2^20)` pack into one 63-bit key with
 //! 21 bits per axis; anything else (non-finite points, far points with tiny leaves) leaves the
 //! fast path (`None`) for the general one, which reports the errors.
 //!
@@ -39,13 +42,14 @@ const Q_LIMIT: f32 = 4096.0;
 /// `q + MAGIC - MAGIC` is `q` rounded to the nearest integer for `|q| < 2^22`, and the low bits
 /// of `q + MAGIC` hold that integer.
 const MAGIC: f32 = 12_582_912.0; // 1.5 * 2^23
-/// The single-precision quotient `x * fl(1 / leaf)` is within `2^-23 |q|` (under `5e-4` for
-/// `|q| < 4096`) of the quotient `x / leaf` of the definition: only a quotient this close to an
-/// integer can floor differently.
-const NEAR: f32 = 2e-3;
+/// The single-precision quotient `q = x * fl(1 / leaf)` is within `2^-23 (1 + 1e-6) |q|` of
+/// the quotient `x / leaf` of the definition: only a quotient within `NEAR_REL |q|` of an
+/// integer (strictly more than that bound) can floor differently.
+const NEAR_REL: f32 = 1.0 / 4_194_304.0; // 2^-22
 
 /// `floor(x * inv) + 2^20` for one coordinate (in `[1, 2^21)`), or `-1` when the quotient is
-/// not finite, not below [`Q_LIMIT`], or within [`NEAR`] of an integer: then the division decides.
+/// not finite, not below [`Q_LIMIT`], or within `NEAR_REL |q|` of an integer (zero included):
+/// then the division decides.
 /// Branch-free, so that a loop over coordinates vectorises.
 #[inline(always)]
 fn floor32(x: f32, inv: f32) -> i32 {
@@ -53,7 +57,8 @@ fn floor32(x: f32, inv: f32) -> i32 {
     let y = q + MAGIC;
     let r = y - MAGIC;
     // Both comparisons are false for NaN.
-    let ok = (q.abs() < Q_LIMIT) & ((q - r).abs() >= NEAR);
+    // `q - r` is exact (|q| < 2^22, r the nearest integer), and so is `|q| * 2^-22`.
+    let ok = (q.abs() < Q_LIMIT) & ((q - r).abs() > q.abs() * NEAR_REL);
     let n = (y.to_bits() as i32).wrapping_sub(MAGIC.to_bits() as i32);
     let f = n.wrapping_sub((q < r) as i32).wrapping_add(OFFSET as i32);
     if ok { f } else { -1 }
@@ -243,11 +248,18 @@ mod tests {
                 }
             }
         }
-        // Many points next to a boundary are flagged, but not all of them.
+        // Some points next to a boundary are flagged (the few whose single-precision quotient
+        // is within its error bound of the integer), most are not.
         assert!(
-            flagged > checked / 4 && flagged < checked,
+            flagged > 0 && flagged < checked / 4,
             "{flagged} of {checked}"
         );
+        // Quotients of zero, and tiny ones of either sign (their floor is their sign's).
+        assert!(floor32(0.0, 10.0) < 0 && floor32(-0.0, 10.0) < 0);
+        assert_eq!(floor32(1e-30, 10.0) as i64, OFFSET);
+        assert_eq!(floor32(-1e-30, 10.0) as i64, OFFSET - 1);
+        // A product that underflows to zero is flagged: the division decides.
+        assert!(floor32(-1e-44, 1e-3) < 0);
         assert!(floor32(f32::NAN, 10.0) < 0 && floor32(f32::INFINITY, 10.0) < 0);
         assert!(floor32(500.0, 10.0) < 0, "beyond the limit");
         assert_eq!(floor32(-0.05, 10.0) as i64, OFFSET - 1);
