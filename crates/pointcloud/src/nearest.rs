@@ -237,6 +237,17 @@ impl NearestIndex {
         }
     }
 
+    /// The smallest squared distance from `q` to an indexed point within distance `r`
+    /// (inclusive), if any: the squared distance of [`NearestIndex::nearest_within`], found by
+    /// one scan of the cells that the cube of half-side `r` around `q` touches (cheaper than
+    /// the shells when `r` is a few cells; which of several equally near points is nearest is
+    /// not decided here).
+    pub(crate) fn min_d2_within(&self, q: &Point, r: f64) -> Option<f64> {
+        let mut best = f64::INFINITY;
+        self.for_each_within(q, r, |_, d2| best = best.min(d2));
+        best.is_finite().then_some(best)
+    }
+
     /// Heap bytes.
     pub fn heap_bytes(&self) -> usize {
         self.offsets.capacity() * 4 + self.points.capacity() * 12 + self.ids.capacity() * 4

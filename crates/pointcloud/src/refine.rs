@@ -150,7 +150,13 @@ pub fn closest_original_pair(
     for &va in a_ids {
         let ra = radius(va);
         let reach = best_d2.sqrt() + ra + rb_max;
-        if let Some(n) = b_index.nearest_within(&grid.centroids[va], reach) {
+        if best_d2.is_finite() {
+            // Seeded: only the distance to the nearest b centroid is needed (its voxel starts
+            // the search only without a seed), and one scan of the cells within reach finds it.
+            if let Some(d2) = b_index.min_d2_within(&grid.centroids[va], reach) {
+                cand.push((d2.sqrt(), va, ra, usize::MAX));
+            }
+        } else if let Some(n) = b_index.nearest_within(&grid.centroids[va], reach) {
             cand.push((n.distance, va, ra, n.index));
         }
     }
