@@ -79,26 +79,30 @@ impl NearestIndex {
             ((c[0] * dims[1] + c[1]) * dims[2] + c[2]) as usize
         };
         let n_cells = (dims[0] * dims[1] * dims[2]) as usize;
-        let mut offsets = vec![0u32; n_cells + 1];
-        let cells: Vec<usize> = finite
+        // Counting sort (stable). `offsets[c + 2]` counts cell c, the exclusive prefix then
+        // makes `offsets[c + 1]` the start of cell c, which the scatter advances to its end,
+        // i.e. the start of cell c + 1: the row offsets, without a second array.
+        let mut offsets = vec![0u32; n_cells + 2];
+        let cells: Vec<u32> = finite
             .iter()
-            .map(|&i| cell_of(&points[i as usize]))
+            .map(|&i| cell_of(&points[i as usize]) as u32)
             .collect();
         for &c in &cells {
-            offsets[c + 1] += 1;
+            offsets[c as usize + 2] += 1;
         }
-        for c in 0..n_cells {
-            offsets[c + 1] += offsets[c];
+        for c in 2..n_cells + 2 {
+            offsets[c] += offsets[c - 1];
         }
-        let mut fill = offsets.clone();
         let mut sorted = vec![[0f32; 3]; finite.len()];
         let mut ids = vec![0u32; finite.len()];
         for (&i, &c) in finite.iter().zip(&cells) {
-            let at = fill[c] as usize;
+            let f = &mut offsets[c as usize + 1];
+            let at = *f as usize;
             sorted[at] = points[i as usize];
             ids[at] = i;
-            fill[c] += 1;
+            *f += 1;
         }
+        offsets.pop();
         NearestIndex {
             h,
             origin: lo,
