@@ -282,7 +282,11 @@ fn repeat(n: usize) {
             let r = std::hint::black_box(det.judge(pts, pose));
             t.push(t0.elapsed());
             if t.len() == 1 {
-                eprintln!("{name}: {} {:.6} {:?}", r.state, r.clearance, r.times);
+                eprintln!(
+                    "{name}: {} {:.9} closest {:?} counts {:?}",
+                    r.state, r.clearance, r.closest, r.counts
+                );
+                eprintln!("{name}: {:?}", r.times);
             }
         }
         t.sort();
