@@ -350,6 +350,7 @@ fn live(cli: &Cli, setup: &sim_setup::Setup, schedule: ScheduleConfig) -> Result
             break;
         }
         let c0 = Instant::now();
+        let started = lhd_app::clock::now_utime();
         let frame = sim.lidar_frame_keyed(setup.timeline.scenario_time(stamp), stamp);
         let data = encode(
             &frame_msg(&frame, stamp, seq, cli.with_roles),
@@ -361,8 +362,9 @@ fn live(cli: &Cli, setup: &sim_setup::Setup, schedule: ScheduleConfig) -> Result
         stats.computed += 1;
         let ready = lhd_app::clock::now_utime();
         tracing::debug!(
-            "scan {seq}: lead {} µs, computed in {} µs, ready {} µs before its instant",
+            "scan {seq}: lead {} µs, started {} µs after the previous instant, computed in {} µs, ready {} µs before its instant",
             sched.lead_us(),
+            started - (stamp - period),
             micros(compute),
             stamp - ready
         );

@@ -1,6 +1,6 @@
 //! When to compute a scan: the scheduling policy of the live loop (`[publishers]` keys
 //! `lidar_schedule`, `lidar_lead_percentile`, `lidar_lead_factor`, `lidar_lead_margin_ms`,
-//! `lidar_lead_window`).
+//! `lidar_lead_window`, `lidar_quiet_ms`).
 //!
 //! A scan stamped `stamp` is published at the instant `stamp`; its computation starts at
 //! `stamp - lead`:
@@ -9,11 +9,15 @@
 //!   the previous one is published. On a real machine the simulator is a stand-in for a LiDAR that
 //!   costs the host nothing, but here it takes both cores for ~20 ms exactly while a detector
 //!   processes the scan just published, and the detector's latency suffers.
-//! - `just_in_time` (default): `lead` = `factor` x (the `percentile`-th percentile of the last
-//!   `window` compute times; 100 = the longest) + `margin`, at most one period, so the scan is
-//!   ready shortly before its instant and the cores are free right after a publication. Before
-//!   the first scan is measured, and whenever the lead would exceed a period, it is one period
-//!   (= `ahead`).
+//! - `just_in_time` (default): an adaptive `lead` = `factor` x (the `percentile`-th percentile
+//!   of the last `window` compute times; 100 = the longest) + `margin`, so the scan is ready
+//!   shortly before its instant and the cores are free right after a publication; but at least
+//!   `period - quiet`: the computation starts `quiet` after the previous instant (the consumers'
+//!   time with the frame just published) unless the adaptive lead says earlier, and the rest of
+//!   the period is slack for slow computations (on this shared 2-core machine a 20 ms scan
+//!   sometimes takes 60-180 ms when other programs run). `quiet` >= one period gives the pure
+//!   adaptive lead, `quiet` = 0 the old behaviour. The lead is at most one period, and one
+//!   period before the first scan is measured.
 //!
 //! A scan that is nevertheless ready only after its instant is published at once (its stamp is
 //! still the instant the scene was in that state), counted as late, and its compute time raises
@@ -48,16 +52,20 @@ pub struct ScheduleConfig {
     pub margin_ms: f64,
     /// `lidar_lead_window`: how many recent compute times the lead looks at (>= 1).
     pub window: usize,
+    /// `lidar_quiet_ms`: after a scan's instant, the next one is not computed for this long
+    /// unless the adaptive lead needs it, ms (>= 0; at least a period: no floor on the lead).
+    pub quiet_ms: f64,
 }
 
 impl Default for ScheduleConfig {
     fn default() -> Self {
         Self {
             policy: Policy::JustInTime,
-            percentile: 100.0,
+            percentile: 90.0,
             factor: 2.0,
             margin_ms: 5.0,
             window: 50,
+            quiet_ms: 30.0,
         }
     }
 }
@@ -98,6 +106,7 @@ impl ScheduleConfig {
                         "lidar_lead_percentile" => c.percentile = x,
                         "lidar_lead_factor" => c.factor = x,
                         "lidar_lead_margin_ms" => c.margin_ms = x,
+                        "lidar_quiet_ms" => c.quiet_ms = x,
                         other => bail!("publishers.{other}: not a scheduling key"),
                     }
                 }
@@ -126,6 +135,12 @@ impl ScheduleConfig {
                 self.margin_ms
             );
         }
+        if !(self.quiet_ms.is_finite() && self.quiet_ms >= 0.0) {
+            bail!(
+                "publishers.lidar_quiet_ms must be >= 0, not {}",
+                self.quiet_ms
+            );
+        }
         if self.window == 0 {
             bail!("publishers.lidar_lead_window must be at least 1");
         }
@@ -145,27 +160,23 @@ pub fn percentile(values: &[i64], p: f64) -> Option<i64> {
     Some(v[rank.clamp(1, v.len()) - 1])
 }
 
-/// How long before its instant a scan's computation starts, µs: one period for
-/// [`Policy::Ahead`] or when no compute time is known yet; otherwise
-/// `factor * percentile(recent_us, pct) + margin_us`, rounded up and clamped to
-/// `[0, period_us]`.
-pub fn lead_us(
-    policy: Policy,
-    recent_us: &[i64],
-    pct: f64,
-    factor: f64,
-    margin_us: i64,
-    period_us: i64,
-) -> i64 {
-    let period_us = period_us.max(0);
-    match (policy, percentile(recent_us, pct)) {
-        (Policy::Ahead, _) | (Policy::JustInTime, None) => period_us,
+/// How long before its instant a scan's computation starts, µs, for scans every `period_us`
+/// after the compute times `recent_us`: one period for [`Policy::Ahead`] or when no compute time
+/// is known yet; otherwise `factor * percentile(recent_us) + margin` rounded up, raised to at
+/// least `period - quiet`, and clamped to `[0, period_us]`.
+pub fn lead_us(c: &ScheduleConfig, recent_us: &[i64], period_us: i64) -> i64 {
+    let period = period_us.max(0) as f64;
+    match (c.policy, percentile(recent_us, c.percentile)) {
+        (Policy::Ahead, _) | (Policy::JustInTime, None) => period_us.max(0),
         (Policy::JustInTime, Some(t)) => {
-            let lead = (t.max(0) as f64 * factor).ceil() + margin_us.max(0) as f64;
-            if lead.is_finite() {
-                (lead.min(period_us as f64) as i64).clamp(0, period_us)
+            let adaptive =
+                (t.max(0) as f64 * c.factor).ceil() + (c.margin_ms * 1e3).round().max(0.0);
+            let floor = period - (c.quiet_ms * 1e3).round().max(0.0);
+            let lead = adaptive.max(floor);
+            if lead.is_nan() {
+                period_us.max(0)
             } else {
-                period_us
+                lead.clamp(0.0, period) as i64
             }
         }
     }
@@ -198,14 +209,7 @@ impl Scheduler {
     /// The current lead, µs.
     pub fn lead_us(&self) -> i64 {
         let recent: Vec<i64> = self.recent.iter().copied().collect();
-        lead_us(
-            self.config.policy,
-            &recent,
-            self.config.percentile,
-            self.config.factor,
-            (self.config.margin_ms * 1e3).round() as i64,
-            self.period_us,
-        )
+        lead_us(&self.config, &recent, self.period_us)
     }
 
     /// When to start computing the scan stamped `stamp`, µs.
@@ -238,18 +242,50 @@ mod tests {
 
     const P: i64 = 100_000;
 
+    /// The lead without a quiet time (pure adaptive), margin in µs.
+    fn lead(policy: Policy, recent: &[i64], pct: f64, factor: f64, margin_us: i64, p: i64) -> i64 {
+        let c = ScheduleConfig {
+            policy,
+            percentile: pct,
+            factor,
+            margin_ms: margin_us as f64 / 1e3,
+            window: 50,
+            quiet_ms: 1e3,
+        };
+        lead_us(&c, recent, p)
+    }
+
+    #[test]
+    fn a_quiet_time_raises_the_lead_to_start_right_after_it() {
+        let c = |quiet_ms: f64| ScheduleConfig {
+            quiet_ms,
+            ..ScheduleConfig::default()
+        };
+        // 30 ms quiet: start 30 ms after the previous instant (lead 70 ms) although
+        // 2 x 20 + 5 = 45 ms would do ...
+        assert_eq!(lead_us(&c(30.0), &[20_000], P), 70_000);
+        // ... unless the adaptive lead is longer: 2 x 40 + 5 = 85 ms.
+        assert_eq!(lead_us(&c(30.0), &[40_000], P), 85_000);
+        // No quiet time: at once after the previous instant, like `ahead`.
+        assert_eq!(lead_us(&c(0.0), &[20_000], P), P);
+        // A quiet time of a period or more: the pure adaptive lead.
+        assert_eq!(lead_us(&c(100.0), &[20_000], P), 45_000);
+        // No history yet: one period.
+        assert_eq!(lead_us(&c(30.0), &[], P), P);
+    }
+
     #[test]
     fn ahead_is_one_period_whatever_the_history() {
-        assert_eq!(lead_us(Policy::Ahead, &[], 100.0, 2.0, 5_000, P), P);
+        assert_eq!(lead(Policy::Ahead, &[], 100.0, 2.0, 5_000, P), P);
         assert_eq!(
-            lead_us(Policy::Ahead, &[10_000, 20_000], 100.0, 2.0, 5_000, P),
+            lead(Policy::Ahead, &[10_000, 20_000], 100.0, 2.0, 5_000, P),
             P
         );
     }
 
     #[test]
     fn just_in_time_without_history_is_one_period() {
-        assert_eq!(lead_us(Policy::JustInTime, &[], 100.0, 2.0, 5_000, P), P);
+        assert_eq!(lead(Policy::JustInTime, &[], 100.0, 2.0, 5_000, P), P);
     }
 
     #[test]
@@ -257,17 +293,14 @@ mod tests {
         // max 22 ms -> 2 x 22 + 5 = 49 ms.
         let recent = [18_000, 22_000, 20_500];
         assert_eq!(
-            lead_us(Policy::JustInTime, &recent, 100.0, 2.0, 5_000, P),
+            lead(Policy::JustInTime, &recent, 100.0, 2.0, 5_000, P),
             49_000
         );
         // Rounded up to the microsecond.
-        assert_eq!(
-            lead_us(Policy::JustInTime, &[1_001], 100.0, 1.5, 0, P),
-            1_502
-        );
+        assert_eq!(lead(Policy::JustInTime, &[1_001], 100.0, 1.5, 0, P), 1_502);
         // Factor 1 and no margin: exactly the longest time.
         assert_eq!(
-            lead_us(Policy::JustInTime, &[7_000, 3_000], 100.0, 1.0, 0, P),
+            lead(Policy::JustInTime, &[7_000, 3_000], 100.0, 1.0, 0, P),
             7_000
         );
     }
@@ -290,25 +323,19 @@ mod tests {
         let mut recent = vec![20_000; 9];
         recent.push(90_000);
         // The longest: 2 x 90 + 5 > one period.
-        assert_eq!(
-            lead_us(Policy::JustInTime, &recent, 100.0, 2.0, 5_000, P),
-            P
-        );
+        assert_eq!(lead(Policy::JustInTime, &recent, 100.0, 2.0, 5_000, P), P);
         // The 90th percentile: 2 x 20 + 5.
         assert_eq!(
-            lead_us(Policy::JustInTime, &recent, 90.0, 2.0, 5_000, P),
+            lead(Policy::JustInTime, &recent, 90.0, 2.0, 5_000, P),
             45_000
         );
     }
 
     #[test]
     fn just_in_time_is_clamped_to_one_period() {
+        assert_eq!(lead(Policy::JustInTime, &[60_000], 100.0, 2.0, 5_000, P), P);
         assert_eq!(
-            lead_us(Policy::JustInTime, &[60_000], 100.0, 2.0, 5_000, P),
-            P
-        );
-        assert_eq!(
-            lead_us(
+            lead(
                 Policy::JustInTime,
                 &[i64::MAX],
                 100.0,
@@ -322,8 +349,8 @@ mod tests {
 
     #[test]
     fn negative_inputs_do_not_give_a_negative_lead() {
-        assert_eq!(lead_us(Policy::JustInTime, &[-5_000], 100.0, 2.0, -1, P), 0);
-        assert_eq!(lead_us(Policy::JustInTime, &[1_000], 100.0, 2.0, 0, -3), 0);
+        assert_eq!(lead(Policy::JustInTime, &[-5_000], 100.0, 2.0, -1, P), 0);
+        assert_eq!(lead(Policy::JustInTime, &[1_000], 100.0, 2.0, 0, -3), 0);
     }
 
     fn config(window: usize) -> ScheduleConfig {
@@ -333,6 +360,7 @@ mod tests {
             factor: 2.0,
             margin_ms: 5.0,
             window,
+            quiet_ms: 1e3,
         }
     }
 
@@ -369,6 +397,7 @@ mod tests {
         let mut t = table(
             "[publishers]\nseed = 1\nlidar_schedule = \"ahead\"\nlidar_lead_factor = 1.5\n\
              lidar_lead_margin_ms = 2.0\nlidar_lead_window = 7\nlidar_lead_percentile = 90.0\n\
+             lidar_quiet_ms = 25\n\
              [lidar]\nrate_hz = 10.0\n",
         );
         let c = ScheduleConfig::take_from(&mut t).expect("valid");
@@ -379,7 +408,8 @@ mod tests {
                 percentile: 90.0,
                 factor: 1.5,
                 margin_ms: 2.0,
-                window: 7
+                window: 7,
+                quiet_ms: 25.0,
             }
         );
         let p = t["publishers"].as_table().expect("publishers");
@@ -416,6 +446,8 @@ mod tests {
             "lidar_lead_window = 2.5",
             "lidar_lead_percentile = 0.0",
             "lidar_lead_percentile = 101.0",
+            "lidar_quiet_ms = -5",
+            "lidar_quiet_ms = inf",
         ] {
             let mut t = table(&format!("[publishers]\n{bad}\n"));
             assert!(

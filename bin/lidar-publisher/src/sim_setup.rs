@@ -65,12 +65,13 @@ pub struct Setup {
 /// Keys of `[publishers]` that only lidar-publisher reads (its scan scheduling, see its
 /// `schedule.rs`). `lhd_sim::config::PublishersConfig` does not know them (and rejects unknown
 /// keys), so they are taken out of the table before it is deserialised.
-pub const LIDAR_ONLY_KEYS: [&str; 5] = [
+pub const LIDAR_ONLY_KEYS: [&str; 6] = [
     "lidar_schedule",
     "lidar_lead_percentile",
     "lidar_lead_factor",
     "lidar_lead_margin_ms",
     "lidar_lead_window",
+    "lidar_quiet_ms",
 ];
 
 /// `sim.toml` (`--config`, else the default file) as a TOML table, with the `--set` overrides
