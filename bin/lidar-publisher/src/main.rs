@@ -338,7 +338,9 @@ fn live(cli: &Cli, setup: &sim_setup::Setup, schedule: ScheduleConfig) -> Result
     );
     let mut sched = Scheduler::new(schedule, period);
     tracing::info!("scan computation scheduled {:?}", sched.policy());
-    let mut k = next_slot(start, period);
+    // The first scan's compute time is not known yet (and it is the slowest, caches are cold):
+    // it gets at least a whole period, so it is not published late.
+    let mut k = next_slot(start + period, period);
     let mut seq = 0i64;
     loop {
         let stamp = k * period;
