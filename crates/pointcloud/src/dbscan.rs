@@ -282,7 +282,7 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
             .enumerate()
             .map(|(i, &c)| (key_of(c) << idx_bits) | i as u64)
             .collect();
-        radix_sort_bits(&mut packed, idx_bits, idx_bits + total_bits);
+        keys::radix_sort_bits(&mut packed, idx_bits, idx_bits + total_bits);
         let mask = (1u64 << idx_bits) - 1;
         packed
             .iter()
@@ -478,34 +478,6 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
     let mut out = Clustering::from_raw(&raw, core_orig);
     out.work_bytes = work_bytes;
     Ok(out)
-}
-
-/// Stable LSD radix sort of `v` by bits `lo..hi`, in as few passes of at most 11 bits as that
-/// takes (two for the default frame's 22 key bits).
-fn radix_sort_bits(v: &mut Vec<u64>, lo: u32, hi: u32) {
-    let bits = hi.saturating_sub(lo);
-    let passes = bits.div_ceil(11).max(1);
-    let digit = bits.div_ceil(passes).max(1);
-    let mask = (1u64 << digit) - 1;
-    let mut tmp = vec![0u64; v.len()];
-    let mut count = vec![0usize; (1 << digit) + 1];
-    let mut shift = lo;
-    while shift < hi {
-        count.fill(0);
-        for &x in v.iter() {
-            count[((x >> shift) & mask) as usize + 1] += 1;
-        }
-        for d in 0..(1 << digit) {
-            count[d + 1] += count[d];
-        }
-        for &x in v.iter() {
-            let d = ((x >> shift) & mask) as usize;
-            tmp[count[d]] = x;
-            count[d] += 1;
-        }
-        std::mem::swap(v, &mut tmp);
-        shift += digit;
-    }
 }
 
 /// Forward neighbours kept per point between the passes.

@@ -138,12 +138,24 @@ impl Cells {
     }
 }
 
-/// Stable LSD radix sort of `0..keys.len()` by `keys` (each `< 2^bits`), as few passes of at
-/// most 12 bits as the key needs.
+/// Stable LSD radix sort of `0..keys.len()` by `keys` (each `< 2^bits`). When the key and the
+/// index fit one `u64` together, one sort of `key << index_bits | index` (8-byte elements);
+/// otherwise of `(key, index)` pairs, in as few passes of at most 12 bits as the key needs.
 pub(crate) fn radix_order(keys: &[u64], bits: u32) -> Vec<u32> {
+    let n = keys.len();
+    let idx_bits = 64 - (n as u64).leading_zeros();
+    if bits + idx_bits <= 64 {
+        let mut packed: Vec<u64> = keys
+            .iter()
+            .enumerate()
+            .map(|(i, &k)| (k << idx_bits) | i as u64)
+            .collect();
+        radix_sort_bits(&mut packed, idx_bits, idx_bits + bits);
+        let mask = (1u64 << idx_bits) - 1;
+        return packed.iter().map(|&k| (k & mask) as u32).collect();
+    }
     let passes = bits.div_ceil(12).max(1);
     let digit = bits.div_ceil(passes).max(1);
-    let n = keys.len();
     let mut cur: Vec<(u64, u32)> = keys
         .iter()
         .enumerate()
@@ -171,6 +183,34 @@ pub(crate) fn radix_order(keys: &[u64], bits: u32) -> Vec<u32> {
         shift += digit;
     }
     cur.into_iter().map(|(_, i)| i).collect()
+}
+
+/// Stable LSD radix sort of `v` by bits `lo..hi`, in as few passes of at most 11 bits as that
+/// takes (two for the default frame's 22 key bits).
+pub(crate) fn radix_sort_bits(v: &mut Vec<u64>, lo: u32, hi: u32) {
+    let bits = hi.saturating_sub(lo);
+    let passes = bits.div_ceil(11).max(1);
+    let digit = bits.div_ceil(passes).max(1);
+    let mask = (1u64 << digit) - 1;
+    let mut tmp = vec![0u64; v.len()];
+    let mut count = vec![0usize; (1 << digit) + 1];
+    let mut shift = lo;
+    while shift < hi {
+        count.fill(0);
+        for &x in v.iter() {
+            count[((x >> shift) & mask) as usize + 1] += 1;
+        }
+        for d in 0..(1 << digit) {
+            count[d + 1] += count[d];
+        }
+        for &x in v.iter() {
+            let d = ((x >> shift) & mask) as usize;
+            tmp[count[d]] = x;
+            count[d] += 1;
+        }
+        std::mem::swap(v, &mut tmp);
+        shift += digit;
+    }
 }
 
 const EMPTY: u64 = u64::MAX;
@@ -291,6 +331,20 @@ mod tests {
         assert_eq!(radix_order(&keys, 12), vec![3, 1, 5, 0, 2, 6, 4]);
         assert_eq!(radix_order(&[], 0), Vec::<u32>::new());
         assert_eq!(radix_order(&[0, 0], 0), vec![0, 1]);
+        // Keys too wide to share a u64 with the index take the pair sort.
+        let wide = [u64::MAX >> 1, 3, u64::MAX >> 1, 0];
+        assert_eq!(radix_order(&wide, 63), vec![3, 1, 0, 2]);
+        // Both paths agree on random keys.
+        let mut s = 7u64;
+        let keys: Vec<u64> = (0..5000)
+            .map(|_| {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1);
+                (s >> 40) & 0x3ff
+            })
+            .collect();
+        let mut want: Vec<u32> = (0..keys.len() as u32).collect();
+        want.sort_by_key(|&i| keys[i as usize]);
+        assert_eq!(radix_order(&keys, 10), want);
     }
 
     #[test]
