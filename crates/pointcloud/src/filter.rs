@@ -32,12 +32,17 @@ pub struct RangeFiltered {
     pub out_of_range: usize,
 }
 
-#[inline]
+/// One point: kept when its squared range (`dist2` to the origin: `x - 0 = x`, so the same
+/// value) is below `d2max`. A NaN or infinite coordinate makes that NaN or infinite, never
+/// below `d2max` (finite or `+inf`), so the finiteness test is needed only for the points
+/// that are not kept.
+#[inline(always)]
 fn keep(p: &Point, d2max: f64, out: &mut RangeFiltered) {
-    if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) {
-        out.non_finite += 1;
-    } else if crate::dist2(p, &[0.0; 3]) < d2max {
+    let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
+    if x * x + y * y + z * z < d2max {
         out.points.push(*p);
+    } else if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) {
+        out.non_finite += 1;
     } else {
         out.out_of_range += 1;
     }
@@ -137,5 +142,21 @@ mod tests {
                 .len(),
             1
         );
+        // With no range limit, non-finite points are still dropped and counted (their squared
+        // range is NaN or infinite, never below +inf) and every finite one is kept (an f32's
+        // square cannot overflow an f64).
+        let f = range_filter(
+            &[
+                [f32::INFINITY, 0.0, 0.0],
+                [f32::NAN, 1.0, 1.0],
+                [1.0, f32::NEG_INFINITY, 0.0],
+                [3e38, 3e38, 0.0],
+                [2.0, 0.0, 0.0],
+            ],
+            f64::INFINITY,
+        )
+        .unwrap();
+        assert_eq!(f.points, vec![[3e38, 3e38, 0.0], [2.0, 0.0, 0.0]]);
+        assert_eq!((f.non_finite, f.out_of_range), (3, 0));
     }
 }
