@@ -231,10 +231,30 @@ impl NearestIndex {
                 let column = (x * self.dims[1] + y) * self.dims[2];
                 let a = self.offsets[(column + lo[2]) as usize] as usize;
                 let b = self.offsets[(column + hi[2] + 1) as usize] as usize;
-                for (s, p) in self.points[a..b].iter().enumerate() {
-                    let d2 = dist2(q, p);
-                    if d2 <= r2 {
-                        f(self.ids[a + s] as usize, d2);
+                if b - a < 16 {
+                    for (s, p) in self.points[a..b].iter().enumerate() {
+                        let d2 = dist2(q, p);
+                        if d2 <= r2 {
+                            f(self.ids[a + s] as usize, d2);
+                        }
+                    }
+                    continue;
+                }
+                // A long column: the points within r of up to 64 at a time as a bit mask
+                // (branch-free: a fraction of its points is within r, and a branch per point
+                // mispredicts), then only those, in order.
+                let mut d2s = [0.0f64; 64];
+                for (c, chunk) in self.points[a..b].chunks(64).enumerate() {
+                    let mut mask = 0u64;
+                    for (t, (p, d)) in chunk.iter().zip(d2s.iter_mut()).enumerate() {
+                        *d = dist2(q, p);
+                        mask |= ((*d <= r2) as u64) << t;
+                    }
+                    let base = a + 64 * c;
+                    while mask != 0 {
+                        let t = mask.trailing_zeros() as usize;
+                        mask &= mask - 1;
+                        f(self.ids[base + t] as usize, d2s[t]);
                     }
                 }
             }
@@ -247,9 +267,40 @@ impl NearestIndex {
     /// the shells when `r` is a few cells; which of several equally near points is nearest is
     /// not decided here).
     pub(crate) fn min_d2_within(&self, q: &Point, r: f64) -> Option<f64> {
+        if self.points.is_empty() || !q.iter().all(|c| c.is_finite()) || r.is_nan() || r < 0.0 {
+            return None;
+        }
+        let h = self.h;
+        // The cells of `for_each_within`, the minimum without a callback.
+        let rr = r * (1.0 + 1e-9) + 1e-12;
+        let lo = [0, 1, 2].map(|k| {
+            floor_clamped(
+                (q[k] as f64 - rr - self.origin[k]) / h,
+                0.0,
+                (self.dims[k] - 1) as f64,
+            )
+        });
+        let hi = [0, 1, 2].map(|k| {
+            floor_clamped(
+                (q[k] as f64 + rr - self.origin[k]) / h,
+                -1.0,
+                (self.dims[k] - 1) as f64,
+            )
+        });
         let mut best = f64::INFINITY;
-        self.for_each_within(q, r, |_, d2| best = best.min(d2));
-        best.is_finite().then_some(best)
+        if lo[2] <= hi[2] {
+            for x in lo[0]..=hi[0] {
+                for y in lo[1]..=hi[1] {
+                    let column = (x * self.dims[1] + y) * self.dims[2];
+                    let a = self.offsets[(column + lo[2]) as usize] as usize;
+                    let b = self.offsets[(column + hi[2] + 1) as usize] as usize;
+                    for p in &self.points[a..b] {
+                        best = best.min(dist2(q, p));
+                    }
+                }
+            }
+        }
+        (best <= r * r).then_some(best)
     }
 
     /// Heap bytes.
@@ -407,6 +458,65 @@ mod tests {
                     v.floor().clamp(lo, hi) as i64,
                     "{v} in [{lo}, {hi}]"
                 );
+            }
+        }
+    }
+
+    /// `for_each_within` reports the points in the order of the plain scan of its cells (the
+    /// bit-mask path for long columns included), and `min_d2_within` is the squared distance
+    /// of `nearest_within`.
+    #[test]
+    fn for_each_within_keeps_the_scan_order_and_min_d2_the_nearest() {
+        let mut s = 99u64;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 11) as f64 / (1u64 << 53) as f64) as f32
+        };
+        // Dense columns (hundreds of points per cell column) and sparse ones.
+        let mut pts: Vec<Point> = (0..3000)
+            .map(|_| [rnd() * 2.0, rnd() * 0.3, rnd() * 3.0])
+            .collect();
+        pts.extend((0..300).map(|_| [rnd() * 8.0 - 3.0, rnd() * 8.0 - 3.0, rnd() * 8.0]));
+        for cell in [0.25, 0.7, 2.0] {
+            let idx = NearestIndex::with_cell(&pts, cell);
+            for k in 0..200 {
+                let q = [rnd() * 6.0 - 2.0, rnd() * 4.0 - 2.0, rnd() * 6.0];
+                let r: f64 = [0.05, 0.3, 1.0, 2.5][k % 4];
+                let mut got = Vec::new();
+                idx.for_each_within(&q, r, |i, d2| got.push((i, d2)));
+                // The plain scan of the same cells.
+                let mut want = Vec::new();
+                let rr = r * (1.0 + 1e-9) + 1e-12;
+                let c = |v: f64, k: usize, lo: f64| {
+                    floor_clamped((v - idx.origin[k]) / idx.h, lo, (idx.dims[k] - 1) as f64)
+                };
+                let lo = [0, 1, 2].map(|k| c(q[k] as f64 - rr, k, 0.0));
+                let hi = [0, 1, 2].map(|k| c(q[k] as f64 + rr, k, -1.0));
+                for x in lo[0]..=hi[0] {
+                    for y in lo[1]..=hi[1] {
+                        if lo[2] > hi[2] {
+                            continue;
+                        }
+                        let column = (x * idx.dims[1] + y) * idx.dims[2];
+                        let a = idx.offsets[(column + lo[2]) as usize] as usize;
+                        let b = idx.offsets[(column + hi[2] + 1) as usize] as usize;
+                        for j in a..b {
+                            let d2 = dist2(&q, &idx.points[j]);
+                            if d2 <= r * r {
+                                want.push((idx.ids[j] as usize, d2));
+                            }
+                        }
+                    }
+                }
+                assert_eq!(got, want);
+                let nearest = idx.nearest_within(&q, r).map(|n| n.distance);
+                let min = idx.min_d2_within(&q, r);
+                assert_eq!(nearest.is_some(), min.is_some());
+                if let (Some(n), Some(m)) = (nearest, min) {
+                    assert_eq!(n, m.sqrt());
+                }
             }
         }
     }
