@@ -239,6 +239,39 @@ mod tests {
         assert_eq!(g.centroids, vec![[1000.0, -1000.0, 5.0]]);
     }
 
+    /// The members are each voxel's points in input order, for even and odd lengths, runs and
+    /// returns to earlier voxels.
+    #[test]
+    fn members_are_each_voxels_points_in_input_order() {
+        let mut s = 5u64;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 11) as f64 / (1u64 << 53) as f64) as f32
+        };
+        for n in [0usize, 1, 2, 3, 4, 5, 17, 1000, 1001] {
+            // Runs of points in one voxel, and returns to earlier voxels, as scans have.
+            let mut pts = Vec::new();
+            while pts.len() < n {
+                let p = [rnd(), rnd(), rnd() * 0.3];
+                for _ in 0..(1 + (rnd() * 4.0) as usize).min(n - pts.len()) {
+                    pts.push([p[0] + rnd() * 0.01, p[1], p[2]]);
+                }
+            }
+            let g = voxel_grid(&pts, 0.1).unwrap_or_default();
+            let m = g.members();
+            let mut want: Vec<Vec<u32>> = vec![Vec::new(); g.len()];
+            for (i, &v) in g.voxel_of_point.iter().enumerate() {
+                want[v as usize].push(i as u32);
+            }
+            assert_eq!(m.offsets.len(), g.len() + 1);
+            for (v, w) in want.iter().enumerate() {
+                assert_eq!(m.of(v), &w[..], "n {n} voxel {v}");
+            }
+        }
+    }
+
     #[test]
     fn members_invert_voxel_of_point() {
         let pts = [[0.01, 0.0, 0.0], [0.5, 0.0, 0.0], [0.02, 0.0, 0.0]];
