@@ -200,6 +200,9 @@ impl Pass2<'_> {
     ) {
         if self.core[i] {
             if self.core[j] {
+                if parent[j] == *ri {
+                    return; // already joined (the common case): skip the walk
+                }
                 let rj = find(parent, j as u32);
                 if rj != *ri {
                     let lo = (*ri).min(rj);
