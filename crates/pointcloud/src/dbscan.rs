@@ -536,7 +536,7 @@ fn cell_coords(points: &[Point], cell: f64) -> Result<(Vec<[u32; 3]>, [i64; 3]),
     }
     let rel = abs
         .iter()
-        .map(|c| [0, 1, 2].map(|k| (c[k] - lo[k]) as u32))
+        .map(|c| crate::nearest::each3(|k| (c[k] - lo[k]) as u32))
         .collect();
     Ok((rel, [0, 1, 2].map(|k| (hi[k] - lo[k]) as i64 + 1)))
 }

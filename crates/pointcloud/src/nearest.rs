@@ -75,7 +75,7 @@ impl NearestIndex {
         }
         let dims = [0, 1, 2].map(|k| ((hi[k] - lo[k]) / h).floor() as i64 + 1);
         let cell_of = |p: &Point| -> usize {
-            let c = [0, 1, 2].map(|k| (((p[k] as f64 - lo[k]) / h) as i64).clamp(0, dims[k] - 1));
+            let c = each3(|k| (((p[k] as f64 - lo[k]) / h) as i64).clamp(0, dims[k] - 1));
             ((c[0] * dims[1] + c[1]) * dims[2] + c[2]) as usize
         };
         let n_cells = (dims[0] * dims[1] * dims[2]) as usize;
@@ -136,7 +136,7 @@ impl NearestIndex {
             return None;
         }
         let h = self.h;
-        let qc = [0, 1, 2].map(|k| floor_clamped((q[k] as f64 - self.origin[k]) / h, -1e15, 1e15));
+        let qc = each3(|k| floor_clamped((q[k] as f64 - self.origin[k]) / h, -1e15, 1e15));
         let outside = (0..3)
             .map(|k| (-qc[k]).max(qc[k] - (self.dims[k] - 1)).max(0))
             .max()
@@ -209,14 +209,14 @@ impl NearestIndex {
         let r2 = r * r;
         // The cell range a hair wider than r: rounding never hides a point at distance r.
         let rr = r * (1.0 + 1e-9) + 1e-12;
-        let lo = [0, 1, 2].map(|k| {
+        let lo = each3(|k| {
             floor_clamped(
                 (q[k] as f64 - rr - self.origin[k]) / h,
                 0.0,
                 (self.dims[k] - 1) as f64,
             )
         });
-        let hi = [0, 1, 2].map(|k| {
+        let hi = each3(|k| {
             floor_clamped(
                 (q[k] as f64 + rr - self.origin[k]) / h,
                 -1.0,
@@ -273,14 +273,14 @@ impl NearestIndex {
         let h = self.h;
         // The cells of `for_each_within`, the minimum without a callback.
         let rr = r * (1.0 + 1e-9) + 1e-12;
-        let lo = [0, 1, 2].map(|k| {
+        let lo = each3(|k| {
             floor_clamped(
                 (q[k] as f64 - rr - self.origin[k]) / h,
                 0.0,
                 (self.dims[k] - 1) as f64,
             )
         });
-        let hi = [0, 1, 2].map(|k| {
+        let hi = each3(|k| {
             floor_clamped(
                 (q[k] as f64 + rr - self.origin[k]) / h,
                 -1.0,
@@ -307,6 +307,13 @@ impl NearestIndex {
     pub fn heap_bytes(&self) -> usize {
         self.offsets.capacity() * 4 + self.points.capacity() * 12 + self.ids.capacity() * 4
     }
+}
+
+/// `[f(0), f(1), f(2)]`, inlined (`[0, 1, 2].map(f)` was a call per use, once per point in the
+/// index build).
+#[inline(always)]
+pub(crate) fn each3<T>(f: impl Fn(usize) -> T) -> [T; 3] {
+    [f(0), f(1), f(2)]
 }
 
 /// `floor(v)` clamped to `[lo, hi]` (integers, `|lo|, |hi| <= 2^52`), without the libm call
