@@ -728,6 +728,36 @@ mod tests {
         ConvexPolyhedron::from_convex_hull(&v).unwrap()
     }
 
+    /// A hull of more triangles than `HullDistance::closest`'s plane buffer (64): points near a
+    /// sphere.
+    #[test]
+    fn hull_distance_matches_parry_on_a_many_sided_hull() {
+        use parry3d_f64::query::PointQuery;
+        let mut v = Vec::new();
+        for i in 0..80 {
+            // A Fibonacci sphere of radius 1.2 around (3, 1, -0.5).
+            let z = 1.0 - (i as f64 + 0.5) * 2.0 / 80.0;
+            let r = (1.0 - z * z).sqrt();
+            let a = i as f64 * 2.399963229728653;
+            v.push(Point3::new(3.0 + 1.2 * r * a.cos(), 1.0 + 1.2 * r * a.sin(), -0.5 + 1.2 * z));
+        }
+        let hull = ConvexPolyhedron::from_convex_hull(&v).unwrap();
+        let hd = HullDistance::new(&hull);
+        assert!(hd.tris.len() > 64, "{} triangles", hd.tris.len());
+        for i in 0..2000 {
+            let t = i as f64 * 0.7548776662466927;
+            let p = Point3::new(
+                3.0 + 2.5 * (t * 3.1).sin(),
+                1.0 + 2.5 * (t * 1.7).cos(),
+                -0.5 + 2.5 * (t * 2.3).sin(),
+            );
+            let want = hull.distance_to_local_point(&p, true);
+            let (got, q) = hd.closest(&p);
+            assert!((got - want).abs() <= 1e-9, "{p:?}: {got} vs parry {want}");
+            assert!(hull.distance_to_local_point(&q, true) <= 1e-9);
+        }
+    }
+
     #[test]
     fn hull_distance_matches_parry() {
         use parry3d_f64::query::PointQuery;
