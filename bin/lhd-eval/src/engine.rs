@@ -452,6 +452,9 @@ pub fn explain(
     t: f64,
 ) -> Result<()> {
     let sim = simulation(spec, src, &[])?;
+    if !spec.sim_set.is_empty() {
+        println!("{}: simulator overrides {}", spec.name, spec.sim_set.join(" "));
+    }
     let truth = sim.truth(t);
     let t_bw = sim.world_at(t).machine.base_pose().inverse();
     let p = |q: &nalgebra::Point3<f64>| format!("({:.3}, {:.3}, {:.3})", q.x, q.y, q.z);
@@ -504,12 +507,14 @@ pub fn explain(
         );
         if let Some(h) = &r.hidden {
             println!(
-                "  hidden surface: clearance {:.4}, bucket sample {} -> foot {} in B, fit rms {:.4} over {} voxels",
+                "  hidden surface: clearance {:.4}, bucket sample {} -> foot {} in B, fit rms {:.4} over {} voxels, carried {:.2} m from the nearest seen voxel, roughness {:.4}",
                 h.clearance,
                 p(&(j.model.t_bl * h.sample)),
                 p(&(j.model.t_bl * h.foot)),
                 h.rms,
-                h.points
+                h.points,
+                h.carried,
+                h.roughness
             );
         }
         if let Some((a, b)) = &r.closest {

@@ -68,6 +68,8 @@ pub fn json_line(cloud: &PointCloud, s: &CollisionStatus, r: &TunnelResult) -> S
         "observed_clearance": r.observed_clearance,
         "model_clearance": r.model_clearance,
         "hidden_clearance": r.hidden.map(|h| h.clearance),
+        "hidden_carried": r.hidden.map(|h| h.carried),
+        "hidden_roughness": r.hidden.map(|h| h.roughness),
         "decided_by": r.decided_by.as_str(),
         "fault_reason": s.fault_reason,
         "closest_bucket": r.closest.map(|p| p.0),

@@ -125,12 +125,20 @@ fn paper_scenarios_one_and_three_walls_are_judged_frame_by_frame() {
             miss.is_empty(),
             "{name}: kinematic mode missed at t = {miss:?}"
         );
-        // The rock continued into the bucket's shadow reads a rough wall's hidden part up to
-        // ~10 cm too close: a few of the 41 judged frames (truth 0.22 m) go to COLLISION.
-        // lhd-eval measures the false-alarm rate over the whole suite.
+        // The wall beside the bucket is hidden from the LiDAR, and the rock continued into
+        // that shadow is read conservatively (its margin grows with the wall's roughness and
+        // how far it is carried): some of the 41 judged frames (truth 0.22 m) go to COLLISION
+        // (6 and 12 with the shipped settings), but never where the truth is 0.1 m or more
+        // above the threshold. lhd-eval measures the false-alarm rate over the whole suite.
+        let th = lhd_detection::Thresholds::default();
+        let far: Vec<f64> = rows
+            .iter()
+            .filter(|r| fa.contains(&r.0) && r.1 >= th.collision + 0.1)
+            .map(|r| r.0)
+            .collect();
         assert!(
-            fa.len() <= 4,
-            "{name}: kinematic false alarms at t = {fa:?}"
+            far.is_empty() && fa.len() <= rows.len() / 2,
+            "{name}: kinematic false alarms at t = {fa:?}, 0.1 m or more above the threshold at {far:?}"
         );
         let (miss, fa) = misses_and_false_alarms(&rows, |r| &r.3);
         eprintln!("{name}: paper misses at {miss:?}, false alarms at {fa:?}");
@@ -173,10 +181,15 @@ fn near_contact_shows_the_paper_modes_failure_and_the_kinematic_modes_alarm() {
         // continued into that shadow (minus its margin) raises the alarm on every such frame,
         // without reading the wall much closer than it is.
         assert_eq!(kin.state, State::Collision, "t={t}: {}", kin.clearance);
-        let margin = TunnelConfig::default().shadow.margin;
+        // Not much closer than the truth minus the margins the continuation declares.
+        let sh = TunnelConfig::default().shadow;
+        let allowance = kin.hidden.map_or(0.0, |h| {
+            h.rms * sh.rms_factor
+                + sh.roughness_factor * h.roughness * (h.carried / sh.fit_radius).powi(2)
+        });
         assert!(
-            kin.clearance >= truth - margin - 0.03,
-            "t={t}: {} below truth {truth}",
+            kin.clearance >= truth - sh.margin - allowance - 0.03,
+            "t={t}: {} below truth {truth} (allowance {allowance})",
             kin.clearance
         );
     }

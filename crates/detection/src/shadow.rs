@@ -27,9 +27,12 @@
 //!
 //! The sample's signed distance to the plane (negative = beyond the surface, inside the rock)
 //! minus `margin + rms_factor * rms` (how far rock may stand out of its plane unseen) minus
-//! `extrapolation_factor * e + curvature_allowance * e^2 / 2`, where `e` is the distance from
-//! the foot to the nearest seen point of the surface (what is unknown of a surface grows with
-//! how far it is carried: a tilt error linearly, a bend quadratically) is a *hidden clearance*. The detector reports the smallest of the observed, model and hidden
+//! `roughness_factor * roughness * (e / fit_radius)^2` is a *hidden clearance*: `e` is the
+//! distance from the foot to the nearest seen point of the surface and `roughness` the RMS
+//! distance of the surface's seen voxels (within `surround_radius`) from the plane. A plane fits
+//! a rough wall well over a small patch, but the wall's undulation returns the farther the plane
+//! is carried into the shadow; how much it returns is read from how much the wall undulates
+//! where it is seen. The detector reports the smallest of the observed, model and hidden
 //! clearances; the hidden one is an inference, not a measurement, and the result says which one
 //! decided (`Basis::Hidden`, status part `tunnel_hidden`).
 //!
@@ -92,20 +95,20 @@ pub struct ShadowConfig {
     pub pierce_radius: f64,
     /// See `pierce_radius`. Default 3.
     pub pierce_count: usize,
-    /// The clearance is lowered by this much per metre between the foot and the nearest seen
-    /// point of its surface (metres per metre): the farther a surface is carried into the
-    /// shadow, the less is known of its bumps (a rough wall bulges 5-10 cm over a metre).
-    /// Default 0.0.
-    #[serde(default)]
-    pub extrapolation_factor: f64,
-    /// And by `curvature_allowance * e^2 / 2` for that distance `e` (1/metre): how far a
-    /// surface of this curvature departs from its tangent plane (0.1 = a bulge of 5 cm a metre
-    /// from where the surface was last seen). Default 0.0.
-    #[serde(default)]
-    pub curvature_allowance: f64,
+    /// The clearance is also lowered by `roughness_factor * roughness * (e / fit_radius)^2`,
+    /// `e` the distance from the foot to the nearest seen voxel of its surface, `roughness` the
+    /// RMS distance of the surface's seen voxels within `surround_radius` from its plane: the
+    /// farther a rough surface is carried into the shadow, the more it may bulge there unseen.
+    /// Default 2.5.
+    #[serde(default = "default_roughness_factor")]
+    pub roughness_factor: f64,
     /// A surface continued from one side only reaches at most this far from its nearest seen
-    /// point (metres). Default 1.0.
+    /// point (metres). Default 1.5.
     pub max_extrapolation: f64,
+}
+
+fn default_roughness_factor() -> f64 {
+    ShadowConfig::default().roughness_factor
 }
 
 impl Default for ShadowConfig {
@@ -125,9 +128,8 @@ impl Default for ShadowConfig {
             rms_factor: 1.0,
             pierce_radius: 1.5,
             pierce_count: 3,
-            max_extrapolation: 1.0,
-            extrapolation_factor: 0.0,
-            curvature_allowance: 0.0,
+            max_extrapolation: 1.5,
+            roughness_factor: 2.5,
         }
     }
 }
@@ -145,6 +147,11 @@ pub struct HiddenSurface {
     pub rms: f64,
     /// Voxels in the fit.
     pub points: usize,
+    /// Distance from the foot to the nearest seen voxel of the surface (metres).
+    pub carried: f64,
+    /// RMS distance of the surface's seen voxels within `surround_radius` from the plane
+    /// (metres).
+    pub roughness: f64,
 }
 
 /// Exact Euclidean distance from points to a convex hull (0 inside it), and the closest point
@@ -376,11 +383,16 @@ pub fn hidden_clearance(
             .fold(f64::INFINITY, f64::min)
             .sqrt();
         let e = reach_seen.min(cfg.max_extrapolation);
+        let roughness = if around.is_empty() {
+            0.0
+        } else {
+            (around.iter().map(|q| n.dot(&(q - c)).powi(2)).sum::<f64>() / around.len() as f64)
+                .sqrt()
+        };
         let clearance = d
             - cfg.margin
             - cfg.rms_factor * rms
-            - cfg.extrapolation_factor * e
-            - 0.5 * cfg.curvature_allowance * e * e;
+            - cfg.roughness_factor * roughness * (e / cfg.fit_radius).powi(2);
         if best.is_some_and(|b| clearance >= b.clearance) {
             continue;
         }
@@ -404,6 +416,8 @@ pub fn hidden_clearance(
                 foot,
                 rms,
                 points: near.len(),
+                carried: reach_seen,
+                roughness,
             });
         }
     }
@@ -550,6 +564,7 @@ mod tests {
         let hull = cube();
         let cfg = ShadowConfig {
             margin: 0.0,
+            roughness_factor: 0.0,
             ..Default::default()
         };
         // The wall 0.05 m beside the cube's side y = 0.5: the part beside the cube is hidden.
@@ -564,39 +579,57 @@ mod tests {
         );
         assert!(h.rms < 1e-6);
         // The margin is subtracted.
-        let m = hidden_clearance(&hull, &pts, &pts, &ShadowConfig::default()).unwrap();
+        let straight = ShadowConfig {
+            roughness_factor: 0.0,
+            ..Default::default()
+        };
+        let m = hidden_clearance(&hull, &pts, &pts, &straight).unwrap();
         assert!((m.clearance - (0.05 - ShadowConfig::default().margin)).abs() < 1e-3);
     }
 
     #[test]
-    fn the_farther_a_surface_is_carried_the_lower_the_clearance() {
+    fn the_farther_a_rough_surface_is_carried_the_lower_the_clearance() {
         let hull = cube();
         let base = ShadowConfig {
             margin: 0.0,
+            roughness_factor: 0.0,
             ..Default::default()
         };
-        let pts = wall(0.55, 2.0..6.0, &hull);
-        let h0 = hidden_clearance(&hull, &pts, &pts, &base).unwrap();
-        assert_eq!(h0.clearance, h0.clearance.clamp(0.049, 0.051));
+        // The wall 0.05 m beside the cube, corrugated by +-1 cm in a checkerboard: RMS 1 cm.
+        let pts: Vec<Point> = wall(0.55, 2.0..6.0, &hull)
+            .into_iter()
+            .map(|p| {
+                let k = (p[0] * 10.0).round() as i64 + (p[2] * 10.0).round() as i64;
+                [p[0], p[1] + if k % 2 == 0 { 0.01 } else { -0.01 }, p[2]]
+            })
+            .collect();
+        let flat = hidden_clearance(&hull, &pts, &pts, &base).unwrap();
+        let k = 2.0;
         let cfg = ShadowConfig {
-            extrapolation_factor: 0.05,
-            curvature_allowance: 0.2,
+            roughness_factor: k,
             ..base
         };
         let h = hidden_clearance(&hull, &pts, &pts, &cfg).unwrap();
-        // The foot's distance to the nearest seen point of the wall (all of it is on the plane).
+        // What the result says it used: the foot's distance to the nearest seen voxel (every
+        // voxel is within the inlier band) and the wall's roughness.
         let e = pts
             .iter()
             .map(|q| (Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64) - h.foot.coords).norm())
             .fold(f64::INFINITY, f64::min);
+        assert!((h.carried - e).abs() < 1e-9, "{} vs {e}", h.carried);
         assert!(e > 0.1, "the winning foot is deep in the shadow ({e} m)");
-        let want = 0.05 - 0.05 * e - 0.5 * 0.2 * e * e;
         assert!(
-            (h.clearance - want).abs() < 2e-3,
+            (h.roughness - 0.01).abs() < 0.002,
+            "roughness {}",
+            h.roughness
+        );
+        let want = 0.05 - h.rms - k * h.roughness * e * e;
+        assert!(
+            (h.clearance - want).abs() < 3e-3,
             "clearance {} want {want} (e = {e})",
             h.clearance
         );
-        assert!(h.clearance < h0.clearance - 0.005);
+        assert!(h.clearance < flat.clearance - 0.005);
     }
 
     #[test]
@@ -655,6 +688,7 @@ mod tests {
         let pts = wall(0.45, 2.0..6.0, &hull);
         let cfg = ShadowConfig {
             margin: 0.0,
+            roughness_factor: 0.0,
             ..Default::default()
         };
         let h = hidden_clearance(&hull, &pts, &pts, &cfg).expect("a hidden plane");
@@ -666,6 +700,7 @@ mod tests {
         let hull = cube();
         let cfg = ShadowConfig {
             margin: 0.0,
+            roughness_factor: 0.0,
             ..Default::default()
         };
         // A low wall beside the cube, only below z = -0.3 (a truck's side wall under the

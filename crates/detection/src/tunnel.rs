@@ -248,14 +248,7 @@ impl TunnelConfig {
             ("shadow.min_extent", self.shadow.min_extent),
             ("shadow.margin", self.shadow.margin),
             ("shadow.rms_factor", self.shadow.rms_factor),
-            (
-                "shadow.extrapolation_factor",
-                self.shadow.extrapolation_factor,
-            ),
-            (
-                "shadow.curvature_allowance",
-                self.shadow.curvature_allowance,
-            ),
+            ("shadow.roughness_factor", self.shadow.roughness_factor),
         ] {
             if !value.is_finite() || value < 0.0 {
                 return Err(ConfigError::NotAMargin { name, value });
@@ -1208,11 +1201,15 @@ mod tests {
                     "gap {gap}: {measured}"
                 );
                 // The wall beside the bucket (or the floor under it) is hidden behind it; its
-                // plane, continued, is at the true distance, reported minus the margin.
+                // plane, continued, is at the true distance, reported minus the margin and at
+                // most the allowance for carrying a surface that rough that far into the shadow.
                 if let Some(h) = r.hidden {
-                    let margin = d.config().shadow.margin;
+                    let sh = d.config().shadow;
+                    let most =
+                        sh.roughness_factor * h.roughness * (h.carried / sh.fit_radius).powi(2);
+                    let below = gap.min(0.7) - sh.margin - h.clearance;
                     assert!(
-                        (h.clearance + margin - gap.min(0.7)).abs() < 0.01,
+                        below > -0.01 && below < most + 0.01,
                         "gap {gap}: hidden {h:?}"
                     );
                 }
@@ -1247,10 +1244,15 @@ mod tests {
         assert!(r.counts.machine > 100, "{:?}", r.counts);
         let measured = r.observed_clearance.min(r.model_clearance);
         assert!((measured - 0.3).abs() < 0.03, "{measured}");
-        // The wall beside the bucket is hidden: its continuation, minus the margin, is reported.
-        let margin = d.config().shadow.margin;
+        // The wall beside the bucket is hidden: its continuation, minus the margin and the
+        // allowance for how far a surface that rough is carried, is reported.
+        let sh = d.config().shadow;
+        let most = sh.margin
+            + r.hidden.map_or(0.0, |h| {
+                sh.roughness_factor * h.roughness * (h.carried / sh.fit_radius).powi(2)
+            });
         assert!(
-            r.clearance > 0.3 - margin - 0.02 && r.clearance <= measured,
+            r.clearance > 0.3 - most - 0.02 && r.clearance <= measured,
             "{}",
             r.clearance
         );
