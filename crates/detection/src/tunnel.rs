@@ -711,7 +711,8 @@ impl TunnelDetector {
         env: &[Point],
         env_ids: &[usize],
     ) -> Option<(f64, Point, Point)> {
-        use parry3d_f64::query::PointQuery;
+        // Exact point-to-hull distances (parry's GJK agrees to 1e-9 m, at twice the cost).
+        let hd = crate::shadow::HullDistance::new(hull);
         let reach = self.cfg.distance.refine_below + self.cfg.delta();
         let inside = grown_box(hull.points(), reach);
         let to_p3 = |q: &Point| Point3::new(q[0] as f64, q[1] as f64, q[2] as f64);
@@ -719,7 +720,7 @@ impl TunnelDetector {
             .iter()
             .enumerate()
             .filter(|(_, q)| inside(q))
-            .map(|(j, q)| (j, hull.distance_to_local_point(&to_p3(q), true)))
+            .map(|(j, q)| (j, hd.distance(&to_p3(q))))
             .filter(|&(_, d)| d <= reach)
             .collect();
         let d_v = near.iter().map(|x| x.1).fold(f64::INFINITY, f64::min);
@@ -734,14 +735,14 @@ impl TunnelDetector {
             }
             for &i in members.of(env_ids[j]) {
                 let q = originals[i as usize];
-                let di = hull.distance_to_local_point(&to_p3(&q), true);
+                let di = hd.distance(&to_p3(&q));
                 if best.is_none_or(|b| di < b.0) {
                     best = Some((di, q));
                 }
             }
         }
         let (d, q) = best?;
-        let proj = hull.project_local_point(&to_p3(&q), true).point;
+        let proj = hd.closest(&to_p3(&q)).1;
         Some((d, [proj.x as f32, proj.y as f32, proj.z as f32], q))
     }
 
