@@ -14,7 +14,8 @@
 //! For instruction counts (repeatable on a loaded machine), `DETECTOR_REPEAT=N` skips criterion
 //! and runs `N` times whatever `DETECTOR_ONLY` names (`stages`, `paper`, `kinematic`; default all),
 //! e.g. `DETECTOR_REPEAT=5 DETECTOR_ONLY=kinematic valgrind --tool=callgrind target/release/deps/detector-*`,
-//! then `callgrind_annotate --inclusive=yes` and divide by `N`.
+//! then `callgrind_annotate --inclusive=yes` and divide by `N`. `DETECTOR_CHECK=K` compares the
+//! stages with the brute-force references on K frames (see [`check`]).
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -300,7 +301,71 @@ fn repeat(n: usize) {
 
 criterion_group!(benches, bench);
 
+/// `DETECTOR_CHECK=K`: the stages against the brute-force references on K frames of the default
+/// scenario (every 0.5 s from t = 0): voxel centroids, DBSCAN labels and core flags, and the
+/// voxel-level closest pair (distance, both points) against brute force over all pairs.
+fn check(frames: usize) {
+    use lhd_pointcloud::{dbscan, range_filter, reference, voxel_grid};
+    let cfg: SimConfig = read("sim.toml");
+    let file: ScenarioFile = read("scenarios/wall_left.toml");
+    let sc = Scenario::new(file, cfg.scene.truck_pose).unwrap();
+    let sim = Simulation::new(cfg, sc, 7).unwrap();
+    let d = TunnelConfig::default();
+    for k in 0..frames {
+        let t = 0.5 * k as f64;
+        let frame = sim.lidar_frame(t);
+        let f = range_filter(&frame.points, d.max_range).unwrap();
+        let g = voxel_grid(&f.points, d.voxel_leaf).unwrap();
+        let want = reference::voxel_centroids(&f.points, d.voxel_leaf);
+        assert_eq!(g.len(), want.len(), "t {t}: voxels");
+        for (v, (idx, c, n)) in want.iter().enumerate() {
+            assert_eq!(
+                (g.indices[v], g.centroids[v], g.counts[v]),
+                (*idx, *c, *n),
+                "t {t}"
+            );
+        }
+        let cl = dbscan(&g.centroids, &d.dbscan).unwrap();
+        let r = reference::dbscan(&g.centroids, &d.dbscan);
+        assert_eq!(cl.labels(), r.labels(), "t {t}: labels");
+        assert_eq!(cl.core(), r.core(), "t {t}: core flags");
+        let ids = |l: i32| -> Vec<[f32; 3]> {
+            (0..g.len())
+                .filter(|&v| cl.labels()[v] == l)
+                .map(|v| g.centroids[v])
+                .collect()
+        };
+        let (tunnel, bucket) = (ids(0), ids(1));
+        let pair = lhd_pointcloud::closest_pair(&bucket, &tunnel);
+        let brute = reference::closest_pair(&bucket, &tunnel);
+        match (pair, brute) {
+            (Some(p), Some((dist, i, j))) => {
+                assert_eq!(p.distance, dist, "t {t}: closest pair distance");
+                assert_eq!(
+                    lhd_pointcloud::dist2(&bucket[i], &tunnel[j]),
+                    lhd_pointcloud::dist2(&p.query, &p.target)
+                );
+            }
+            (None, None) => {}
+            (p, b) => panic!("t {t}: {p:?} vs {b:?}"),
+        }
+        eprintln!(
+            "t {t:4.1}: {} in range, {} voxels, {} clusters: voxel grid, DBSCAN and closest pair equal the references",
+            f.points.len(),
+            g.len(),
+            cl.num_clusters()
+        );
+    }
+}
+
 fn main() {
+    if let Some(k) = std::env::var("DETECTOR_CHECK")
+        .ok()
+        .and_then(|s| s.parse().ok())
+    {
+        check(k);
+        return;
+    }
     if let Some(n) = std::env::var("DETECTOR_REPEAT")
         .ok()
         .and_then(|s| s.parse().ok())
