@@ -27,7 +27,8 @@
 //!
 //! The sample's signed distance to the plane (negative = beyond the surface, inside the rock)
 //! minus `margin + rms_factor * rms` (how far rock may stand out of its plane unseen) minus
-//! `roughness_factor * roughness * (e / fit_radius)^2` is a *hidden clearance*: `e` is the
+//! `roughness_factor * roughness * (e / fit_radius)^2` (at most `max_roughness_allowance`) is a
+//! *hidden clearance*: `e` is the
 //! distance from the foot to the nearest seen point of the surface and `roughness` the RMS
 //! distance of the surface's seen voxels (within `surround_radius`) from the plane. A plane fits
 //! a rough wall well over a small patch, but the wall's undulation returns the farther the plane
@@ -102,6 +103,10 @@ pub struct ShadowConfig {
     /// Default 2.5.
     #[serde(default = "default_roughness_factor")]
     pub roughness_factor: f64,
+    /// The roughness allowance is at most this (metres): a surface that undulates so much is
+    /// hardly one plane, and the reading should not go far below the truth. Default 0.1.
+    #[serde(default = "default_max_roughness_allowance")]
+    pub max_roughness_allowance: f64,
     /// A surface continued from one side only reaches at most this far from its nearest seen
     /// point (metres). Default 1.5.
     pub max_extrapolation: f64,
@@ -109,6 +114,10 @@ pub struct ShadowConfig {
 
 fn default_roughness_factor() -> f64 {
     ShadowConfig::default().roughness_factor
+}
+
+fn default_max_roughness_allowance() -> f64 {
+    ShadowConfig::default().max_roughness_allowance
 }
 
 impl Default for ShadowConfig {
@@ -130,6 +139,7 @@ impl Default for ShadowConfig {
             pierce_count: 3,
             max_extrapolation: 1.5,
             roughness_factor: 2.5,
+            max_roughness_allowance: 0.1,
         }
     }
 }
@@ -392,7 +402,8 @@ pub fn hidden_clearance(
         let clearance = d
             - cfg.margin
             - cfg.rms_factor * rms
-            - cfg.roughness_factor * roughness * (e / cfg.fit_radius).powi(2);
+            - (cfg.roughness_factor * roughness * (e / cfg.fit_radius).powi(2))
+                .min(cfg.max_roughness_allowance);
         if best.is_some_and(|b| clearance >= b.clearance) {
             continue;
         }
@@ -774,7 +785,11 @@ mod tests {
             let z = 1.0 - (i as f64 + 0.5) * 2.0 / 80.0;
             let r = (1.0 - z * z).sqrt();
             let a = i as f64 * 2.399963229728653;
-            v.push(Point3::new(3.0 + 1.2 * r * a.cos(), 1.0 + 1.2 * r * a.sin(), -0.5 + 1.2 * z));
+            v.push(Point3::new(
+                3.0 + 1.2 * r * a.cos(),
+                1.0 + 1.2 * r * a.sin(),
+                -0.5 + 1.2 * z,
+            ));
         }
         let hull = ConvexPolyhedron::from_convex_hull(&v).unwrap();
         let hd = HullDistance::new(&hull);

@@ -249,6 +249,10 @@ impl TunnelConfig {
             ("shadow.margin", self.shadow.margin),
             ("shadow.rms_factor", self.shadow.rms_factor),
             ("shadow.roughness_factor", self.shadow.roughness_factor),
+            (
+                "shadow.max_roughness_allowance",
+                self.shadow.max_roughness_allowance,
+            ),
         ] {
             if !value.is_finite() || value < 0.0 {
                 return Err(ConfigError::NotAMargin { name, value });
