@@ -62,9 +62,9 @@ pub struct Setup {
     pub timeline: Timeline,
 }
 
-/// Keys of `[publishers]` that only lidar-publisher reads (its scan scheduling, see its
-/// `schedule.rs`). `lhd_sim::config::PublishersConfig` does not know them (and rejects unknown
-/// keys), so they are taken out of the table before it is deserialised.
+/// Keys of `[publishers]` that only lidar-publisher reads and validates (its scan scheduling,
+/// see its `schedule.rs`). `lhd_sim::config::PublishersConfig` accepts them as optional values
+/// for the other readers of the file; they are taken out of the table and read here first.
 pub const LIDAR_ONLY_KEYS: [&str; 6] = [
     "lidar_schedule",
     "lidar_lead_percentile",

@@ -46,6 +46,25 @@ pub struct PublishersConfig {
     pub scans_rate_hz: f64,
     /// Warn when the achieved rate falls below this fraction of the target.
     pub behind_warning_fraction: f64,
+    /// lidar-publisher's scan scheduling (`"just_in_time"` or `"ahead"`); read and validated by
+    /// lidar-publisher, which also holds the defaults. The six `lidar_*` keys are optional.
+    #[serde(default)]
+    pub lidar_schedule: Option<String>,
+    /// See `lidar_schedule`.
+    #[serde(default)]
+    pub lidar_lead_percentile: Option<f64>,
+    /// See `lidar_schedule`.
+    #[serde(default)]
+    pub lidar_lead_factor: Option<f64>,
+    /// See `lidar_schedule`.
+    #[serde(default)]
+    pub lidar_lead_margin_ms: Option<f64>,
+    /// See `lidar_schedule`.
+    #[serde(default)]
+    pub lidar_lead_window: Option<u64>,
+    /// See `lidar_schedule`.
+    #[serde(default)]
+    pub lidar_quiet_ms: Option<f64>,
 }
 
 /// The drift, its loading bay and the ore pile (world frame `W`).
