@@ -108,7 +108,7 @@ pub struct ShadowConfig {
     #[serde(default = "default_max_roughness_allowance")]
     pub max_roughness_allowance: f64,
     /// A surface continued from one side only reaches at most this far from its nearest seen
-    /// point (metres). Default 1.5.
+    /// point (metres). Default 1.25.
     pub max_extrapolation: f64,
 }
 
@@ -137,7 +137,7 @@ impl Default for ShadowConfig {
             rms_factor: 1.0,
             pierce_radius: 1.5,
             pierce_count: 3,
-            max_extrapolation: 1.5,
+            max_extrapolation: 1.25,
             roughness_factor: 2.5,
             max_roughness_allowance: 0.1,
         }
