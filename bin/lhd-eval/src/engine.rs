@@ -453,7 +453,11 @@ pub fn explain(
 ) -> Result<()> {
     let sim = simulation(spec, src, &[])?;
     if !spec.sim_set.is_empty() {
-        println!("{}: simulator overrides {}", spec.name, spec.sim_set.join(" "));
+        println!(
+            "{}: simulator overrides {}",
+            spec.name,
+            spec.sim_set.join(" ")
+        );
     }
     let truth = sim.truth(t);
     let t_bw = sim.world_at(t).machine.base_pose().inverse();
