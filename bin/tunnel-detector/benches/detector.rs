@@ -47,7 +47,11 @@ fn thread_cpu() -> Duration {
 /// else simulated and written there (so that runs under valgrind skip the simulator's setup).
 fn setup() -> (Vec<[f32; 3]>, Prediction) {
     let cache = std::env::var("DETECTOR_FRAME_CACHE").ok();
-    let cached = cache.as_ref().and_then(|p| std::fs::read(p).ok());
+    // A cache of the wrong length (truncated, another format) is ignored and rewritten.
+    let cached = cache
+        .as_ref()
+        .and_then(|p| std::fs::read(p).ok())
+        .filter(|b| b.len() >= 32 && (b.len() - 32) % 12 == 0);
     let (points, incl) = match cached {
         Some(b) => {
             let f = |i: usize| f64::from_le_bytes(b[8 * i..8 * i + 8].try_into().unwrap());

@@ -198,16 +198,11 @@ impl NearestIndex {
         })
     }
 
-    /// Calls `f(index, squared distance)` for every indexed point within distance `r`
-    /// (inclusive) of `q`, in no particular order. Nothing for a non-finite `q` or a negative or
-    /// NaN `r`.
-    pub fn for_each_within(&self, q: &Point, r: f64, mut f: impl FnMut(usize, f64)) {
-        if self.points.is_empty() || !q.iter().all(|c| c.is_finite()) || r.is_nan() || r < 0.0 {
-            return;
-        }
+    /// The cell range (inclusive, per axis) that the cube of half-side `r` around `q` touches,
+    /// a hair wider than `r` so that rounding never hides a point at distance `r`; empty on an
+    /// axis (`lo > hi`) when the cube misses the grid there.
+    fn cells_within(&self, q: &Point, r: f64) -> ([i64; 3], [i64; 3]) {
         let h = self.h;
-        let r2 = r * r;
-        // The cell range a hair wider than r: rounding never hides a point at distance r.
         let rr = r * (1.0 + 1e-9) + 1e-12;
         let lo = each3(|k| {
             floor_clamped(
@@ -223,6 +218,18 @@ impl NearestIndex {
                 (self.dims[k] - 1) as f64,
             )
         });
+        (lo, hi)
+    }
+
+    /// Calls `f(index, squared distance)` for every indexed point within distance `r`
+    /// (inclusive) of `q`, in no particular order. Nothing for a non-finite `q` or a negative or
+    /// NaN `r`.
+    pub fn for_each_within(&self, q: &Point, r: f64, mut f: impl FnMut(usize, f64)) {
+        if self.points.is_empty() || !q.iter().all(|c| c.is_finite()) || r.is_nan() || r < 0.0 {
+            return;
+        }
+        let r2 = r * r;
+        let (lo, hi) = self.cells_within(q, r);
         for x in lo[0]..=hi[0] {
             for y in lo[1]..=hi[1] {
                 if lo[2] > hi[2] {
@@ -270,23 +277,8 @@ impl NearestIndex {
         if self.points.is_empty() || !q.iter().all(|c| c.is_finite()) || r.is_nan() || r < 0.0 {
             return None;
         }
-        let h = self.h;
         // The cells of `for_each_within`, the minimum without a callback.
-        let rr = r * (1.0 + 1e-9) + 1e-12;
-        let lo = each3(|k| {
-            floor_clamped(
-                (q[k] as f64 - rr - self.origin[k]) / h,
-                0.0,
-                (self.dims[k] - 1) as f64,
-            )
-        });
-        let hi = each3(|k| {
-            floor_clamped(
-                (q[k] as f64 + rr - self.origin[k]) / h,
-                -1.0,
-                (self.dims[k] - 1) as f64,
-            )
-        });
+        let (lo, hi) = self.cells_within(q, r);
         let mut best = f64::INFINITY;
         if lo[2] <= hi[2] {
             for x in lo[0]..=hi[0] {
