@@ -184,8 +184,7 @@ fn near_contact_shows_the_paper_modes_failure_and_the_kinematic_modes_alarm() {
         // Not much closer than the truth minus the margins the continuation declares.
         let sh = TunnelConfig::default().shadow;
         let allowance = kin.hidden.map_or(0.0, |h| {
-            h.rms * sh.rms_factor
-                + sh.roughness_factor * h.roughness * (h.carried / sh.fit_radius).powi(2)
+            h.rms * sh.rms_factor + sh.roughness_allowance(h.roughness, h.carried)
         });
         assert!(
             kin.clearance >= truth - sh.margin - allowance - 0.03,

@@ -120,6 +120,17 @@ fn default_max_roughness_allowance() -> f64 {
     ShadowConfig::default().max_roughness_allowance
 }
 
+impl ShadowConfig {
+    /// How much a hidden clearance is lowered for a surface of this `roughness` carried
+    /// `carried` metres from its nearest seen voxel (see `roughness_factor`; the distance counts
+    /// up to `max_extrapolation`, the allowance up to `max_roughness_allowance`).
+    pub fn roughness_allowance(&self, roughness: f64, carried: f64) -> f64 {
+        let e = carried.min(self.max_extrapolation);
+        (self.roughness_factor * roughness * (e / self.fit_radius).powi(2))
+            .min(self.max_roughness_allowance)
+    }
+}
+
 impl Default for ShadowConfig {
     fn default() -> Self {
         ShadowConfig {
@@ -392,18 +403,14 @@ pub fn hidden_clearance(
             .map(|q| (q - foot.coords).norm_squared())
             .fold(f64::INFINITY, f64::min)
             .sqrt();
-        let e = reach_seen.min(cfg.max_extrapolation);
         let roughness = if around.is_empty() {
             0.0
         } else {
             (around.iter().map(|q| n.dot(&(q - c)).powi(2)).sum::<f64>() / around.len() as f64)
                 .sqrt()
         };
-        let clearance = d
-            - cfg.margin
-            - cfg.rms_factor * rms
-            - (cfg.roughness_factor * roughness * (e / cfg.fit_radius).powi(2))
-                .min(cfg.max_roughness_allowance);
+        let clearance =
+            d - cfg.margin - cfg.rms_factor * rms - cfg.roughness_allowance(roughness, reach_seen);
         if best.is_some_and(|b| clearance >= b.clearance) {
             continue;
         }

@@ -1210,8 +1210,7 @@ mod tests {
                 // most the allowance for carrying a surface that rough that far into the shadow.
                 if let Some(h) = r.hidden {
                     let sh = d.config().shadow;
-                    let most =
-                        sh.roughness_factor * h.roughness * (h.carried / sh.fit_radius).powi(2);
+                    let most = sh.roughness_allowance(h.roughness, h.carried);
                     let below = gap.min(0.7) - sh.margin - h.clearance;
                     assert!(
                         below > -0.01 && below < most + 0.01,
@@ -1253,9 +1252,8 @@ mod tests {
         // allowance for how far a surface that rough is carried, is reported.
         let sh = d.config().shadow;
         let most = sh.margin
-            + r.hidden.map_or(0.0, |h| {
-                sh.roughness_factor * h.roughness * (h.carried / sh.fit_radius).powi(2)
-            });
+            + r.hidden
+                .map_or(0.0, |h| sh.roughness_allowance(h.roughness, h.carried));
         assert!(
             r.clearance > 0.3 - most - 0.02 && r.clearance <= measured,
             "{}",
