@@ -1,35 +1,84 @@
 //! The whole detector (range filter, voxel grid, DBSCAN, segmentation, distance, refinement) on
-//! the default simulated frame: `config/sim.toml`, scenario `wall_left` at t = 0 (480 x 240 rays,
-//! 115,200 rays cast), in both segmentation modes.
+//! simulated frames, in both segmentation modes.
 //!
-//! Two measurements of each: `wall` (criterion's usual wall-clock time) and `cpu` (this thread's
-//! CPU time from `getrusage(RUSAGE_THREAD)`), because on a shared 2-core machine the wall time
-//! includes waiting for the CPU. Stage times (µs) of one run are printed to stderr.
+//! # The frames
 //!
-//! Then each stage alone on the same frame (group `stages_default_sim_frame`), including the exact
-//! refinement `lhd_pointcloud::refine::closest_original_pair`.
+//! - The reference frame (the one `BENCHMARKS.md` quotes): `config/sim.toml`, scenario
+//!   `wall_left` at t = 0, sensor seed 7 (480 x 240 rays, 115,200 rays cast). An easy frame: the
+//!   bucket is near the wall, so the closest-pair search ends at once.
+//! - The frame set (what the running system judges): the default scenario of `config/sim.toml`
+//!   (`publishers.scenario`, read from the file, not hard-coded), sensor seed `publishers.seed`,
+//!   sampled at [`SET_FRAMES`] evenly spaced instants `t_k = k * duration / SET_FRAMES` over the
+//!   scenario's whole duration (the publishers loop over `[0, duration)`). Each frame with the
+//!   machine predicted from the simulated inclinations at its time (`config/machine.toml`).
 //!
-//! `cargo bench -p tunnel-detector --bench detector`
+//! With `DETECTOR_FRAME_CACHE=FILE` the reference frame and the set (points, inclinations, time,
+//! scenario name and seed of every frame) are read from `FILE`, else simulated (a while: progress
+//! on stderr) and written there. The file is self-describing (magic `LHDFRSET`, a version, a hash
+//! of the simulator's configuration and scenario files, the frame count, per frame its
+//! description and point count); a file that does not parse exactly, or describes other frames,
+//! is ignored and rewritten.
 //!
-//! For instruction counts (repeatable on a loaded machine), `DETECTOR_REPEAT=N` skips criterion
-//! and runs `N` times whatever `DETECTOR_ONLY` names (`stages`, `paper`, `kinematic`; default all),
-//! e.g. `DETECTOR_REPEAT=5 DETECTOR_ONLY=kinematic valgrind --tool=callgrind target/release/deps/detector-*`,
-//! then `callgrind_annotate --inclusive=yes` and divide by `N`. `DETECTOR_CHECK=K` compares the
-//! stages with the brute-force references on K frames (see [`check`]).
+//! # Criterion groups
+//!
+//! - `detector_default_sim_frame/{paper,kinematic}/{wall,cpu}`: the reference frame over and over
+//!   with `TunnelConfig::default()`. `wall` is criterion's usual wall-clock time, `cpu` this
+//!   thread's CPU time from `getrusage(RUSAGE_THREAD)` (on a shared 2-core machine the wall time
+//!   includes waiting for the CPU). Stage times (µs) of one run are printed to stderr.
+//! - `stages_default_sim_frame/*`: each stage alone on the reference frame, including the exact
+//!   refinement `lhd_pointcloud::refine::closest_original_pair`.
+//! - `judge_frames/{paper,kinematic}`: the frame set judged in turn (each iteration the next frame,
+//!   cycling), so no branch predictor or cache trains on one input; wall time per judge, i.e. the
+//!   mean over the set. The detector's configuration is the `[tunnel]` section of
+//!   `config/tunnel-detector.toml` (the running system's), with the mode set per group.
+//!
+//! `cargo bench -p tunnel-detector --bench detector` (e.g. `-- judge_frames` for the set only).
+//!
+//! # Without criterion
+//!
+//! `DETECTOR_REPEAT=N` skips criterion and runs `N` times whatever `DETECTOR_ONLY` names (default
+//! all): `stages`, `paper`, `kinematic` (the reference frame), `frames` (the set in both modes),
+//! `frames_paper`, `frames_kinematic`. Over the set, every frame is judged `N` times in turn
+//! (frame 0, 1, ..., last, then again); printed: one line per frame (its state, the median of its
+//! wall time and of each stage time, its counts), then over the frames min / median / p90 / max of
+//! those per-frame medians (and which frame is the slowest), the counts (min / median / max) and
+//! the states. For instruction counts (repeatable on a loaded machine), e.g.
+//! `DETECTOR_REPEAT=5 DETECTOR_ONLY=kinematic valgrind --tool=callgrind target/release/deps/detector-*`,
+//! then `callgrind_annotate --inclusive=yes` and divide by `N` (by `N x frames` for the set).
+//! `DETECTOR_CHECK=K` compares the stages with the brute-force references on K frames (see
+//! [`check`]).
 
+use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group};
 use lhd_detection::tunnel::{
-    BucketPose, MachineModel, Mode, Prediction, TunnelConfig, TunnelDetector,
+    BucketPose, FaultReason, MachineModel, Mode, Prediction, StageTimes, TunnelConfig,
+    TunnelDetector,
 };
 use lhd_kinematics::{Inclinations, MachineConfig};
 use lhd_sim::{Scenario, ScenarioFile, SimConfig, Simulation};
 
+/// Frames of the default scenario in the set.
+const SET_FRAMES: usize = 30;
+/// The reference frame: scenario, time, sensor seed.
+const REFERENCE: (&str, f64, u64) = ("scenarios/wall_left.toml", 0.0, 7);
+/// The frame cache's first bytes and format version.
+const CACHE_MAGIC: &[u8; 8] = b"LHDFRSET";
+const CACHE_VERSION: u32 = 1;
+
+fn config_path(name: &str) -> std::path::PathBuf {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../config")).join(name)
+}
+
+fn read_text(name: &str) -> String {
+    let p = config_path(name);
+    std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
 fn read<T: serde::de::DeserializeOwned>(name: &str) -> T {
-    let p = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../config")).join(name);
-    toml::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap()
+    toml::from_str(&read_text(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 
 fn thread_cpu() -> Duration {
@@ -42,79 +91,303 @@ fn thread_cpu() -> Duration {
     )
 }
 
-/// The default simulated frame (its points) and the predicted machine at its time. With
-/// `DETECTOR_FRAME_CACHE=FILE` the points and inclinations are read from `FILE` when it exists,
-/// else simulated and written there (so that runs under valgrind skip the simulator's setup).
-fn setup() -> (Vec<[f32; 3]>, Prediction) {
-    let cache = std::env::var("DETECTOR_FRAME_CACHE").ok();
-    // A cache of the wrong length (truncated, another format) is ignored and rewritten.
-    let cached = cache
-        .as_ref()
-        .and_then(|p| std::fs::read(p).ok())
-        .filter(|b| b.len() >= 32 && (b.len() - 32) % 12 == 0);
-    let (points, incl) = match cached {
-        Some(b) => {
-            let f = |i: usize| f64::from_le_bytes(b[8 * i..8 * i + 8].try_into().unwrap());
-            let incl = Inclinations {
-                boom: f(0),
-                bucket: f(1),
-                chassis_pitch: f(2),
-                chassis_roll: f(3),
-            };
-            let points = b[32..]
-                .chunks_exact(12)
-                .map(|c| {
-                    [0, 1, 2].map(|k| f32::from_le_bytes(c[4 * k..4 * k + 4].try_into().unwrap()))
-                })
-                .collect();
-            (points, incl)
+/// Which frame: scenario name, sensor seed, scenario time (s).
+#[derive(Debug, Clone, PartialEq)]
+struct FrameId {
+    scenario: String,
+    seed: u64,
+    t: f64,
+}
+
+/// A simulated frame as cached: its points and the inclinations at its time.
+struct RawFrame {
+    id: FrameId,
+    incl: Inclinations,
+    points: Vec<[f32; 3]>,
+}
+
+/// A frame ready to judge: its points and the machine predicted at its time (or why not).
+struct Frame {
+    id: FrameId,
+    points: Vec<[f32; 3]>,
+    prediction: Result<Prediction, FaultReason>,
+}
+
+impl Frame {
+    fn pose(&self, mode: Mode) -> BucketPose<'_> {
+        match (mode, &self.prediction) {
+            (Mode::Paper, _) => BucketPose::NotUsed,
+            (Mode::Kinematic, Ok(p)) => BucketPose::Predicted(p),
+            (Mode::Kinematic, Err(e)) => BucketPose::Unavailable(e),
         }
-        None => {
-            let cfg: SimConfig = read("sim.toml");
-            let file: ScenarioFile = read("scenarios/wall_left.toml");
-            let sc = Scenario::new(file, cfg.scene.truck_pose).unwrap();
-            let sim = Simulation::new(cfg, sc, 7).unwrap();
-            let frame = sim.lidar_frame(0.0);
-            let s = sim.inclinations(0.0);
-            let incl = Inclinations {
-                boom: s.boom,
-                bucket: s.bucket,
-                chassis_pitch: s.pitch,
-                chassis_roll: s.roll,
-            };
-            eprintln!(
-                "default simulated frame: {} rays, {} returns",
-                frame.rays,
-                frame.points.len()
-            );
-            if let Some(p) = &cache {
-                let mut b = Vec::new();
-                for x in [
-                    incl.boom,
-                    incl.bucket,
-                    incl.chassis_pitch,
-                    incl.chassis_roll,
-                ] {
-                    b.extend_from_slice(&x.to_le_bytes());
-                }
-                for q in &frame.points {
-                    for x in q {
-                        b.extend_from_slice(&x.to_le_bytes());
-                    }
-                }
-                std::fs::write(p, b).unwrap();
+    }
+}
+
+/// The reference frame and the frame set.
+struct FrameSet {
+    reference: Frame,
+    frames: Vec<Frame>,
+}
+
+/// FNV-1a over the texts the frames are simulated from (a changed file invalidates the cache).
+fn fnv1a(texts: &[&str]) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for t in texts {
+        for b in t.bytes().chain([0xff]) {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    h
+}
+
+fn encode_cache(source: u64, frames: &[RawFrame]) -> Vec<u8> {
+    let mut b = Vec::new();
+    b.extend_from_slice(CACHE_MAGIC);
+    b.extend_from_slice(&CACHE_VERSION.to_le_bytes());
+    b.extend_from_slice(&source.to_le_bytes());
+    b.extend_from_slice(&(frames.len() as u32).to_le_bytes());
+    for f in frames {
+        b.extend_from_slice(&(f.id.scenario.len() as u32).to_le_bytes());
+        b.extend_from_slice(f.id.scenario.as_bytes());
+        b.extend_from_slice(&f.id.seed.to_le_bytes());
+        for x in [
+            f.id.t,
+            f.incl.boom,
+            f.incl.bucket,
+            f.incl.chassis_pitch,
+            f.incl.chassis_roll,
+        ] {
+            b.extend_from_slice(&x.to_le_bytes());
+        }
+        b.extend_from_slice(&(f.points.len() as u64).to_le_bytes());
+        for q in &f.points {
+            for x in q {
+                b.extend_from_slice(&x.to_le_bytes());
             }
-            (frame.points, incl)
+        }
+    }
+    b
+}
+
+/// Reads a cache written by [`encode_cache`]: `None` unless the whole file parses exactly.
+fn decode_cache(b: &[u8]) -> Option<(u64, Vec<RawFrame>)> {
+    struct Reader<'a>(&'a [u8]);
+    impl<'a> Reader<'a> {
+        fn take(&mut self, n: usize) -> Option<&'a [u8]> {
+            if self.0.len() < n {
+                return None;
+            }
+            let (h, t) = self.0.split_at(n);
+            self.0 = t;
+            Some(h)
+        }
+        fn array<const N: usize>(&mut self) -> Option<[u8; N]> {
+            self.take(N)?.try_into().ok()
+        }
+        fn u32(&mut self) -> Option<u32> {
+            Some(u32::from_le_bytes(self.array()?))
+        }
+        fn u64(&mut self) -> Option<u64> {
+            Some(u64::from_le_bytes(self.array()?))
+        }
+        fn f64(&mut self) -> Option<f64> {
+            Some(f64::from_le_bytes(self.array()?))
+        }
+    }
+    let mut r = Reader(b);
+    if r.take(CACHE_MAGIC.len())? != CACHE_MAGIC || r.u32()? != CACHE_VERSION {
+        return None;
+    }
+    let source = r.u64()?;
+    let count = r.u32()? as usize;
+    let mut frames = Vec::new();
+    for _ in 0..count {
+        let len = r.u32()? as usize;
+        let scenario = String::from_utf8(r.take(len)?.to_vec()).ok()?;
+        let seed = r.u64()?;
+        let [t, boom, bucket, chassis_pitch, chassis_roll] = [(); 5].map(|()| r.f64());
+        let id = FrameId {
+            scenario,
+            seed,
+            t: t?,
+        };
+        let incl = Inclinations {
+            boom: boom?,
+            bucket: bucket?,
+            chassis_pitch: chassis_pitch?,
+            chassis_roll: chassis_roll?,
+        };
+        let n = usize::try_from(r.u64()?).ok()?;
+        let bytes = r.take(n.checked_mul(12)?)?;
+        let points = bytes
+            .chunks_exact(12)
+            .map(|c| {
+                [0, 1, 2].map(|k| {
+                    f32::from_le_bytes([c[4 * k], c[4 * k + 1], c[4 * k + 2], c[4 * k + 3]])
+                })
+            })
+            .collect();
+        frames.push(RawFrame { id, incl, points });
+    }
+    r.0.is_empty().then_some((source, frames))
+}
+
+/// Simulates the frame `id` of `sim`.
+fn simulate(sim: &Simulation, id: &FrameId) -> RawFrame {
+    let frame = sim.lidar_frame(id.t);
+    let s = sim.inclinations(id.t);
+    RawFrame {
+        id: id.clone(),
+        incl: Inclinations {
+            boom: s.boom,
+            bucket: s.bucket,
+            chassis_pitch: s.pitch,
+            chassis_roll: s.roll,
+        },
+        points: frame.points,
+    }
+}
+
+/// The reference frame and the frame set (see the module documentation), from
+/// `DETECTOR_FRAME_CACHE` when it holds exactly these frames, else simulated (and cached).
+fn load_frames() -> FrameSet {
+    let sim_text = read_text("sim.toml");
+    let cfg: SimConfig = read("sim.toml");
+    let publishers = cfg
+        .publishers
+        .clone()
+        .expect("config/sim.toml has no [publishers] section");
+    let (ref_path, ref_t, ref_seed) = REFERENCE;
+    let ref_text = read_text(ref_path);
+    let set_text = read_text(&publishers.scenario);
+    let scenario = |text: &str, path: &str| {
+        let file: ScenarioFile = toml::from_str(text).unwrap_or_else(|e| panic!("{path}: {e}"));
+        Scenario::new(file, cfg.scene.truck_pose).unwrap_or_else(|e| panic!("{path}: {e}"))
+    };
+    let ref_sc = scenario(&ref_text, ref_path);
+    let set_sc = scenario(&set_text, &publishers.scenario);
+    let duration = set_sc.duration();
+    let mut wanted = vec![FrameId {
+        scenario: ref_sc.name().to_string(),
+        seed: ref_seed,
+        t: ref_t,
+    }];
+    wanted.extend((0..SET_FRAMES).map(|k| FrameId {
+        scenario: set_sc.name().to_string(),
+        seed: publishers.seed,
+        t: duration * k as f64 / SET_FRAMES as f64,
+    }));
+    let source = fnv1a(&[&sim_text, &ref_text, &set_text]);
+
+    let cache = std::env::var("DETECTOR_FRAME_CACHE").ok();
+    let cached = cache.as_ref().and_then(|p| match std::fs::read(p) {
+        Err(e) => {
+            eprintln!("frame cache {p}: {e}; simulating the frames");
+            None
+        }
+        Ok(b) => match decode_cache(&b) {
+            None => {
+                eprintln!("frame cache {p}: not a frame set of this version; simulating the frames");
+                None
+            }
+            Some((s, frames)) => {
+                let ids: Vec<&FrameId> = frames.iter().map(|f| &f.id).collect();
+                if s == source && ids == wanted.iter().collect::<Vec<_>>() {
+                    eprintln!("frame cache {p}: {} frames", frames.len());
+                    Some(frames)
+                } else {
+                    eprintln!(
+                        "frame cache {p}: other frames or other configuration; simulating the frames"
+                    );
+                    None
+                }
+            }
+        },
+    });
+    let raw = match cached {
+        Some(frames) => frames,
+        None => {
+            let t0 = Instant::now();
+            let ref_sim = Simulation::new(cfg.clone(), ref_sc, ref_seed).unwrap();
+            let mut frames = vec![simulate(&ref_sim, &wanted[0])];
+            drop(ref_sim);
+            let set_sim = Simulation::new(cfg, set_sc, publishers.seed).unwrap();
+            for (k, id) in wanted[1..].iter().enumerate() {
+                let f = simulate(&set_sim, id);
+                eprintln!(
+                    "simulated frame {}/{SET_FRAMES}: {} t {:.2} s, {} returns ({:.1} s so far)",
+                    k + 1,
+                    id.scenario,
+                    id.t,
+                    f.points.len(),
+                    t0.elapsed().as_secs_f64()
+                );
+                frames.push(f);
+            }
+            if let Some(p) = &cache {
+                match std::fs::write(p, encode_cache(source, &frames)) {
+                    Ok(()) => eprintln!("frame cache {p}: wrote {} frames", frames.len()),
+                    Err(e) => eprintln!("frame cache {p}: cannot write: {e}"),
+                }
+            }
+            frames
         }
     };
     let model = MachineModel::from_config(&read::<MachineConfig>("machine.toml")).unwrap();
-    let prediction = model.predict(&incl).unwrap();
-    (points, prediction)
+    let mut frames: Vec<Frame> = raw
+        .into_iter()
+        .map(|f| Frame {
+            prediction: model
+                .predict(&f.incl)
+                .map_err(|e| FaultReason::Kinematics(e.to_string())),
+            id: f.id,
+            points: f.points,
+        })
+        .collect();
+    let reference = frames.remove(0);
+    eprintln!(
+        "reference frame: {} t {} s seed {}, {} returns; frame set: {} frames of {} ({:.1} s, every {:.3} s) seed {}",
+        reference.id.scenario,
+        reference.id.t,
+        reference.id.seed,
+        reference.points.len(),
+        frames.len(),
+        frames[0].id.scenario,
+        duration,
+        duration / SET_FRAMES as f64,
+        frames[0].id.seed
+    );
+    FrameSet { reference, frames }
+}
+
+/// The running system's detector configuration: `[tunnel]` of `config/tunnel-detector.toml`.
+fn running_config() -> TunnelConfig {
+    #[derive(serde::Deserialize)]
+    struct File {
+        tunnel: TunnelConfig,
+    }
+    let c = read::<File>("tunnel-detector.toml").tunnel;
+    eprintln!(
+        "frame set judged with [tunnel] of config/tunnel-detector.toml ({} TunnelConfig::default())",
+        if c == TunnelConfig::default() {
+            "equal to"
+        } else {
+            "differs from"
+        }
+    );
+    c
+}
+
+fn mode_name(mode: Mode) -> String {
+    format!("{mode:?}").to_lowercase()
 }
 
 fn bench(c: &mut Criterion) {
-    let (points, prediction) = setup();
-    stages(c, &points);
+    let set = load_frames();
+    let reference = &set.reference;
+    let points = &reference.points;
+    stages(c, points);
 
     let mut grp = c.benchmark_group("detector_default_sim_frame");
     for mode in [Mode::Paper, Mode::Kinematic] {
@@ -123,29 +396,46 @@ fn bench(c: &mut Criterion) {
             ..TunnelConfig::default()
         })
         .unwrap();
-        let pose = match mode {
-            Mode::Paper => BucketPose::NotUsed,
-            Mode::Kinematic => BucketPose::Predicted(&prediction),
-        };
-        let r = det.judge(&points, pose);
+        let pose = reference.pose(mode);
+        let r = det.judge(points, pose);
         eprintln!(
             "{mode:?}: {} clearance {:.3}; counts {:?}; stage times {:?}",
             r.state, r.clearance, r.counts, r.times
         );
-        let name = format!("{mode:?}").to_lowercase();
+        let name = mode_name(mode);
         grp.bench_function(format!("{name}/wall"), |b| {
-            b.iter(|| det.judge(&points, pose))
+            b.iter(|| det.judge(points, pose))
         });
         grp.bench_function(format!("{name}/cpu"), |b| {
             b.iter_custom(|iters| {
                 let t0 = thread_cpu();
                 let w0 = Instant::now();
                 for _ in 0..iters {
-                    std::hint::black_box(det.judge(&points, pose));
+                    std::hint::black_box(det.judge(points, pose));
                 }
                 let cpu = thread_cpu() - t0;
                 // getrusage ticks coarsely on some kernels: never report less than nothing.
                 if cpu.is_zero() { w0.elapsed() } else { cpu }
+            })
+        });
+    }
+    grp.finish();
+
+    let config = running_config();
+    let mut grp = c.benchmark_group("judge_frames");
+    for mode in [Mode::Paper, Mode::Kinematic] {
+        let det = TunnelDetector::new(TunnelConfig { mode, ..config }).unwrap();
+        let work: Vec<(&[[f32; 3]], BucketPose<'_>)> = set
+            .frames
+            .iter()
+            .map(|f| (f.points.as_slice(), f.pose(mode)))
+            .collect();
+        let mut next = 0;
+        grp.bench_function(mode_name(mode), |b| {
+            b.iter(|| {
+                let (points, pose) = work[next];
+                next = (next + 1) % work.len();
+                det.judge(points, pose)
             })
         });
     }
@@ -203,11 +493,28 @@ fn stages(c: &mut Criterion, raw: &[[f32; 3]]) {
     grp.finish();
 }
 
-/// `DETECTOR_REPEAT=N`: every stage and the whole detector `N` times, no criterion.
+/// `DETECTOR_REPEAT=N`: every stage and the whole detector `N` times on the reference frame,
+/// and the whole detector `N` times on every frame of the set ([`repeat_frames`]); no criterion.
 fn repeat(n: usize) {
     let only = std::env::var("DETECTOR_ONLY").unwrap_or_default();
-    let (points, prediction) = setup();
-    let pts = &points;
+    let known = [
+        "",
+        "stages",
+        "paper",
+        "kinematic",
+        "frames",
+        "frames_paper",
+        "frames_kinematic",
+    ];
+    if !known.contains(&only.as_str()) {
+        eprintln!(
+            "DETECTOR_ONLY={only}: unknown, expected one of {:?}",
+            &known[1..]
+        );
+        return;
+    }
+    let set = load_frames();
+    let pts = &set.reference.points;
     if only.is_empty() || only == "stages" {
         use lhd_pointcloud::nearest::closest_pair_indexed;
         use lhd_pointcloud::refine::closest_original_pair;
@@ -268,7 +575,7 @@ fn repeat(n: usize) {
         }
     }
     for mode in [Mode::Paper, Mode::Kinematic] {
-        let name = format!("{mode:?}").to_lowercase();
+        let name = mode_name(mode);
         if !(only.is_empty() || only == name) {
             continue;
         }
@@ -277,10 +584,7 @@ fn repeat(n: usize) {
             ..TunnelConfig::default()
         })
         .unwrap();
-        let pose = match mode {
-            Mode::Paper => BucketPose::NotUsed,
-            Mode::Kinematic => BucketPose::Predicted(&prediction),
-        };
+        let pose = set.reference.pose(mode);
         let mut t = Vec::new();
         for _ in 0..n {
             let t0 = Instant::now();
@@ -301,6 +605,162 @@ fn repeat(n: usize) {
             t[t.len() / 2].as_secs_f64() * 1e6
         );
     }
+    if only.is_empty() || only.starts_with("frames") {
+        let config = running_config();
+        for mode in [Mode::Paper, Mode::Kinematic] {
+            let name = mode_name(mode);
+            if only.is_empty() || only == "frames" || only == format!("frames_{name}") {
+                repeat_frames(n, &set.frames, TunnelConfig { mode, ..config });
+            }
+        }
+    }
+}
+
+/// Names of the stage times of [`StageTimes`], in the order of [`stage_us`].
+const STAGE_NAMES: [&str; 9] = [
+    "filter", "voxel", "dbscan", "segment", "distance", "refine", "model", "hidden", "total",
+];
+
+fn stage_us(t: &StageTimes) -> [u64; 9] {
+    [
+        t.filter_us,
+        t.voxel_us,
+        t.dbscan_us,
+        t.segment_us,
+        t.distance_us,
+        t.refine_us,
+        t.model_us,
+        t.hidden_us,
+        t.total_us,
+    ]
+}
+
+/// The upper median of `v` (sorted in place).
+fn median<T: PartialOrd + Copy>(v: &mut [T]) -> T {
+    v.sort_by(|a, b| a.partial_cmp(b).expect("no NaN"));
+    v[v.len() / 2]
+}
+
+/// Over the frames: min, median, p90 (nearest rank), max of `v`, and the frame of the max.
+fn spread(v: &[f64]) -> (f64, f64, f64, f64, usize) {
+    let mut s = v.to_vec();
+    let med = median(&mut s);
+    let p90 = s[(0.9 * s.len() as f64).ceil() as usize - 1];
+    let arg = (0..v.len()).fold(0, |a, k| if v[k] > v[a] { k } else { a });
+    (s[0], med, p90, s[s.len() - 1], arg)
+}
+
+/// What one frame gave (the same on every repetition: the detector is deterministic).
+struct Outcome {
+    state: String,
+    fault: Option<String>,
+    clearance: f64,
+    voxels: usize,
+    bucket: usize,
+    environment: usize,
+    clusters: usize,
+}
+
+/// `DETECTOR_REPEAT=N` over the frame set: every frame judged `N` times in turn (frame 0, 1,
+/// ..., last, then again), per frame the median wall time and the median of each stage time,
+/// then their spread over the frames, the counts and the states.
+fn repeat_frames(n: usize, frames: &[Frame], config: TunnelConfig) {
+    let name = mode_name(config.mode);
+    let det = TunnelDetector::new(config).unwrap();
+    let mut wall: Vec<Vec<f64>> = vec![Vec::with_capacity(n); frames.len()];
+    let mut stages: Vec<Vec<[u64; 9]>> = vec![Vec::with_capacity(n); frames.len()];
+    let mut outcomes: Vec<Outcome> = Vec::new();
+    for rep in 0..n {
+        for (k, f) in frames.iter().enumerate() {
+            let t0 = Instant::now();
+            let r = std::hint::black_box(det.judge(&f.points, f.pose(config.mode)));
+            wall[k].push(t0.elapsed().as_secs_f64() * 1e6);
+            stages[k].push(stage_us(&r.times));
+            if rep == 0 {
+                outcomes.push(Outcome {
+                    state: r.state.to_string(),
+                    fault: r.fault.as_ref().map(|e| e.to_string()),
+                    clearance: r.clearance,
+                    voxels: r.counts.voxels,
+                    bucket: r.counts.bucket,
+                    environment: r.counts.environment,
+                    clusters: r.counts.clusters,
+                });
+            }
+        }
+    }
+    // Per frame: the median wall time, the median of each stage time.
+    let wall_med: Vec<f64> = wall.iter_mut().map(|w| median(w)).collect();
+    let stage_med: Vec<[f64; 9]> = stages
+        .iter()
+        .map(|s| {
+            std::array::from_fn(|j| median(&mut s.iter().map(|t| t[j]).collect::<Vec<_>>()) as f64)
+        })
+        .collect();
+    eprintln!(
+        "{name} frames ({} frames x {n} runs in turn), per frame: median wall time and median stage times (us), counts",
+        frames.len()
+    );
+    for (k, f) in frames.iter().enumerate() {
+        let o = &outcomes[k];
+        let st: Vec<String> = STAGE_NAMES[..8]
+            .iter()
+            .zip(&stage_med[k])
+            .map(|(s, v)| format!("{s} {v:.0}"))
+            .collect();
+        eprintln!(
+            "{name} frame {k:2} t {:6.3}: {} {:.3} m; wall {:.0} | {} | voxels {} bucket {} env {} clusters {}{}",
+            f.id.t,
+            o.state,
+            o.clearance,
+            wall_med[k],
+            st.join(" "),
+            o.voxels,
+            o.bucket,
+            o.environment,
+            o.clusters,
+            o.fault
+                .as_ref()
+                .map(|e| format!(" ({e})"))
+                .unwrap_or_default()
+        );
+    }
+    eprintln!(
+        "{name} frames: over the {} frames, min / median / p90 / max of the per-frame medians (us)",
+        frames.len()
+    );
+    let line = |label: &str, v: &[f64]| {
+        let (lo, med, p90, hi, arg) = spread(v);
+        eprintln!(
+            "{name} frames {label:>8}: min {lo:8.1} median {med:8.1} p90 {p90:8.1} max {hi:8.1}  (max: frame {arg}, t {:.3} s)",
+            frames[arg].id.t
+        );
+    };
+    line("wall", &wall_med);
+    for (j, s) in STAGE_NAMES.iter().enumerate() {
+        line(s, &stage_med.iter().map(|m| m[j]).collect::<Vec<_>>());
+    }
+    let summary: Vec<String> = ["voxels", "bucket", "env", "clusters"]
+        .iter()
+        .enumerate()
+        .map(|(j, label)| {
+            let mut v: Vec<usize> = outcomes
+                .iter()
+                .map(|o| [o.voxels, o.bucket, o.environment, o.clusters][j])
+                .collect();
+            let med = median(&mut v);
+            format!("{label} {}/{med}/{}", v[0], v[v.len() - 1])
+        })
+        .collect();
+    eprintln!(
+        "{name} frames counts (min/median/max): {}",
+        summary.join(", ")
+    );
+    let mut states: BTreeMap<&str, usize> = BTreeMap::new();
+    for o in &outcomes {
+        *states.entry(o.state.as_str()).or_default() += 1;
+    }
+    eprintln!("{name} frames states: {states:?}");
 }
 
 criterion_group!(benches, bench);
