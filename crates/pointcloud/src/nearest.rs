@@ -347,21 +347,57 @@ pub struct ClosestPair {
 /// The closest pair between `queries` and the points of `index`, over all queries (ties: the
 /// lowest query index). `None` when either set is empty.
 ///
-/// The queries are first searched within radii of a few cells of the index (a query's search
-/// is then a handful of cells instead of shells out to the nearest target of the first queries),
-/// and only when no pair lies that close with no radius. A nearest neighbour within a radius is
-/// the same point as without it whenever it lies within that radius, so the result is the
-/// same as one unbounded pass.
+/// The queries are first searched within one cell of the index (a query's search is then a
+/// handful of cells instead of shells out to the nearest target of the first queries); a nearest
+/// neighbour within a radius is the same point as without it whenever it lies within that
+/// radius. When no pair lies that close, the sets are apart and the search turns round (see
+/// `closest_pair_far`: the queries indexed, every target against them). Either way the result
+/// is that of one unbounded pass of the queries in order.
 pub fn closest_pair_indexed(queries: &[Point], index: &NearestIndex) -> Option<ClosestPair> {
     if queries.is_empty() || index.is_empty() {
         return None;
     }
-    for r0 in [index.h, 4.0 * index.h, f64::INFINITY] {
-        if let Some(p) = closest_pair_within(queries, index, r0) {
-            return Some(p);
-        }
+    if let Some(p) = closest_pair_within(queries, index, index.h) {
+        return Some(p);
     }
-    None
+    closest_pair_far(queries, index).or_else(|| closest_pair_within(queries, index, f64::INFINITY))
+}
+
+/// [`closest_pair_indexed`] when no pair lies within one cell: the sets are apart (the bucket
+/// raised over the truck, far from the walls), where a search from every query would sweep
+/// shells of empty cells out to the far target. Instead the queries are indexed and every target
+/// looks for the queries within the best distance so far: most targets are farther than that from
+/// all the queries' cells and cost one box test. The minimum is taken over `(distance, query
+/// index)`, so the query is the one the unbounded pass keeps (the lowest index among the closest),
+/// and that query's nearest target is then asked of `index` (its tie rule). `None` only if the
+/// winner's nearest target does not reproduce the distance (never expected; the caller then runs
+/// the unbounded pass).
+fn closest_pair_far(queries: &[Point], index: &NearestIndex) -> Option<ClosestPair> {
+    // An upper bound from the first finite query (a single unbounded search).
+    let first = queries.iter().find(|q| q.iter().all(|c| c.is_finite()))?;
+    let mut best = (index.nearest(first)?.distance, usize::MAX);
+    let qindex = NearestIndex::new(queries);
+    for t in &index.points {
+        // Inclusive of the best distance (a hair wider for the rounding of `r * r`): a query
+        // with a lower index at the same distance must be seen.
+        let r = best.0 * (1.0 + 1e-9);
+        qindex.for_each_within(t, r, |qi, d2| {
+            let d = d2.sqrt();
+            if d < best.0 || (d == best.0 && qi < best.1) {
+                best = (d, qi);
+            }
+        });
+    }
+    let qi = best.1;
+    let q = queries.get(qi)?;
+    let n = index.nearest_within(q, best.0 * (1.0 + 1e-9))?;
+    (n.distance == best.0).then_some(ClosestPair {
+        distance: n.distance,
+        query_index: qi,
+        target_index: n.index,
+        query: *q,
+        target: n.point,
+    })
 }
 
 /// [`closest_pair_indexed`] among the pairs within distance `r0` (inclusive).

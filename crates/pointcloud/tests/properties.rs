@@ -209,11 +209,15 @@ proptest! {
     fn closest_pair_indexed_equals_one_unbounded_pass(
         a in cloud(),
         b in cloud(),
-        shift in prop::array::uniform3(-3.0f32..3.0),
+        shift in prop_oneof![
+            prop::array::uniform3(-3.0f32..3.0),
+            // Binary-exact shifts: the lattices' ties survive, also between sets far apart.
+            prop::array::uniform3(-24i32..24).prop_map(|k| k.map(|c| c as f32 * 0.125)),
+        ],
         cell in prop_oneof![Just(0.25), Just(0.1), Just(0.05), 0.02f64..2.0],
     ) {
-        // Shifted targets: the closest pair is sometimes beyond the first radii, sometimes
-        // within them.
+        // Shifted targets: the closest pair is sometimes beyond the first cell (the sets apart:
+        // the turned-round search), sometimes within it.
         let b: Vec<Point> = b.iter().map(|p| [p[0] + shift[0], p[1] + shift[1], p[2] + shift[2]]).collect();
         let index = NearestIndex::with_cell(&b, cell);
         let mut want: Option<lhd_pointcloud::ClosestPair> = None;
