@@ -5,6 +5,12 @@
 //! It shares the time model of `lidar-publisher` (see `sim_setup.rs`): started separately, the two
 //! put the machine in the same state at the same instant. `--out FILE` writes the messages into
 //! an LCM log instead, faster than real time.
+//!
+//! Live, every message due at an instant is computed before the wait for that instant, and only
+//! published there (the angle sample first, then the truck pose and the truth): the truth (about
+//! 1 ms) falls on the LiDAR's instants (both 10 Hz on one clock) and is computed right after the
+//! previous angle sample (20 ms earlier at 50 Hz), not after the angle sample sent at the frame's
+//! instant, when the detector starts on the frame.
 
 #[path = "../../lidar-publisher/src/sim_setup.rs"]
 mod sim_setup;
@@ -111,9 +117,16 @@ struct Streams {
     next_truth: i64,
 }
 
-enum Event {
-    Angle(i64),
-    Truth,
+/// Everything due at one instant: the messages of one instant are computed together before the
+/// wait for it, and published together at it (the angle sample first).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Due {
+    /// The instant (clock time, µs).
+    stamp: i64,
+    /// The inclinometer slot due then (`slot * angle_period == stamp`), if one is.
+    angle: Option<i64>,
+    /// Whether the truck pose and the truth are due then.
+    truth: bool,
 }
 
 impl Streams {
@@ -126,21 +139,28 @@ impl Streams {
         }
     }
 
-    /// The next event and its clock time (angles first when both fall on one instant).
-    fn peek(&self) -> (i64, Event) {
+    /// The earliest instant still to publish and every message due at it. With the default rates
+    /// (50 Hz angles, 10 Hz truth, 10 Hz LiDAR on the same clock) every truth instant is also an
+    /// angle instant and a LiDAR frame's: computing the truth (about 1 ms) before the wait, 20 ms
+    /// earlier, keeps that work off the frame's instant, when the detector starts on the frame.
+    fn peek(&self) -> Due {
         let ta = self.next_angle * self.angle_period;
         let tt = self.next_truth * self.truth_period;
-        if ta <= tt {
-            (ta, Event::Angle(self.next_angle))
-        } else {
-            (tt, Event::Truth)
+        let stamp = ta.min(tt);
+        Due {
+            stamp,
+            angle: (ta == stamp).then_some(self.next_angle),
+            truth: tt == stamp,
         }
     }
 
-    fn advance(&mut self, e: &Event) {
-        match e {
-            Event::Angle(_) => self.next_angle += 1,
-            Event::Truth => self.next_truth += 1,
+    /// Moves past the instant `peek` returned.
+    fn advance(&mut self, d: &Due) {
+        if d.angle.is_some() {
+            self.next_angle += 1;
+        }
+        if d.truth {
+            self.next_truth += 1;
         }
     }
 
@@ -200,27 +220,27 @@ fn offline(
     let (mut seq_a, mut seq_t) = (0i64, 0i64);
     let t0 = Instant::now();
     loop {
-        let (stamp, ev) = streams.peek();
+        let due = streams.peek();
+        let stamp = due.stamp;
         if stamp >= end {
             break;
         }
-        match ev {
-            Event::Angle(k) => {
-                let s = sim.inclination_sample_on(&setup.timeline, k);
-                log.write(stamp, LHD_ANGLES, &inclination_msg(&s, stamp, seq_a))?;
-                seq_a += 1;
-            }
-            Event::Truth => {
-                let t = setup.timeline.scenario_time(stamp);
-                log.write(stamp, TRUCK_POSE, &truck_msg(sim, t, stamp, seq_t))?;
-                if !cli.no_truth {
-                    log.write(stamp, SIM_TRUTH, &truth_msg(sim, t, stamp, seq_t))?;
-                }
-                seq_t += 1;
-            }
+        if let Some(k) = due.angle {
+            let s = sim.inclination_sample_on(&setup.timeline, k);
+            log.write(stamp, LHD_ANGLES, &inclination_msg(&s, stamp, seq_a))?;
+            seq_a += 1;
+            pb.inc(1);
         }
-        streams.advance(&ev);
-        pb.inc(1);
+        if due.truth {
+            let t = setup.timeline.scenario_time(stamp);
+            log.write(stamp, TRUCK_POSE, &truck_msg(sim, t, stamp, seq_t))?;
+            if !cli.no_truth {
+                log.write(stamp, SIM_TRUTH, &truth_msg(sim, t, stamp, seq_t))?;
+            }
+            seq_t += 1;
+            pb.inc(1);
+        }
+        streams.advance(&due);
     }
     pb.finish_and_clear();
     let n = log.finish()?;
@@ -264,52 +284,52 @@ fn live(cli: &Cli, setup: &sim_setup::Setup, truth_period: i64) -> Result<()> {
             }
         };
     loop {
-        let (stamp, ev) = streams.peek();
+        let due = streams.peek();
+        let stamp = due.stamp;
         if stop_at.is_some_and(|e| stamp > e) || scenario_end.is_some_and(|e| stamp > e) {
             break;
         }
-        // Compute first, then wait for the instant.
-        match ev {
-            Event::Angle(k) => {
-                let msg =
-                    inclination_msg(&sim.inclination_sample_on(&setup.timeline, k), stamp, seq_a);
-                if !sleep_until(stamp, &shutdown) {
-                    break;
-                }
-                publish(
-                    lcm.publish_msg(LHD_ANGLES, &msg),
-                    "angle sample",
-                    &mut hb,
-                    &mut errors,
-                );
-                rate.tick();
-                seq_a += 1;
-            }
-            Event::Truth => {
-                let t = setup.timeline.scenario_time(stamp);
-                let truck = truck_msg(sim, t, stamp, seq_t);
-                let truth = (!cli.no_truth).then(|| truth_msg(sim, t, stamp, seq_t));
-                if !sleep_until(stamp, &shutdown) {
-                    break;
-                }
-                publish(
-                    lcm.publish_msg(TRUCK_POSE, &truck),
-                    "truck pose",
-                    &mut hb,
-                    &mut errors,
-                );
-                if let Some(truth) = truth {
-                    publish(
-                        lcm.publish_msg(SIM_TRUTH, &truth),
-                        "truth",
-                        &mut hb,
-                        &mut errors,
-                    );
-                }
-                seq_t += 1;
-            }
+        // Compute everything due at the instant first, then wait for it and only publish there.
+        let angle = due
+            .angle
+            .map(|k| inclination_msg(&sim.inclination_sample_on(&setup.timeline, k), stamp, seq_a));
+        let poses = due.truth.then(|| {
+            let t = setup.timeline.scenario_time(stamp);
+            let truck = truck_msg(sim, t, stamp, seq_t);
+            let truth = (!cli.no_truth).then(|| truth_msg(sim, t, stamp, seq_t));
+            (truck, truth)
+        });
+        if !sleep_until(stamp, &shutdown) {
+            break;
         }
-        streams.advance(&ev);
+        if let Some(msg) = angle {
+            publish(
+                lcm.publish_msg(LHD_ANGLES, &msg),
+                "angle sample",
+                &mut hb,
+                &mut errors,
+            );
+            rate.tick();
+            seq_a += 1;
+        }
+        if let Some((truck, truth)) = poses {
+            publish(
+                lcm.publish_msg(TRUCK_POSE, &truck),
+                "truck pose",
+                &mut hb,
+                &mut errors,
+            );
+            if let Some(truth) = truth {
+                publish(
+                    lcm.publish_msg(SIM_TRUTH, &truth),
+                    "truth",
+                    &mut hb,
+                    &mut errors,
+                );
+            }
+            seq_t += 1;
+        }
+        streams.advance(&due);
         let now = lhd_app::clock::now_utime();
         skipped += streams.skip_past(now);
         let hz = rate.rate_hz();
@@ -346,4 +366,104 @@ fn live(cli: &Cli, setup: &sim_setup::Setup, truth_period: i64) -> Result<()> {
         rate.rate_hz()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The old order: the two arithmetic sequences merged by time, angles first on a tie.
+    fn merged(after: i64, ap: i64, tp: i64, until: i64) -> Vec<(i64, bool)> {
+        let mut v: Vec<(i64, bool)> = Vec::new();
+        let mut k = next_slot(after, ap);
+        while k * ap < until {
+            v.push((k * ap, false));
+            k += 1;
+        }
+        let mut k = next_slot(after, tp);
+        while k * tp < until {
+            v.push((k * tp, true));
+            k += 1;
+        }
+        v.sort(); // (t, false) before (t, true): the angle sample first
+        v
+    }
+
+    fn flattened(after: i64, ap: i64, tp: i64, until: i64) -> (Vec<(i64, bool)>, Vec<Due>) {
+        let mut s = Streams::new(after, ap, tp);
+        let (mut flat, mut batches) = (Vec::new(), Vec::new());
+        loop {
+            let d = s.peek();
+            if d.stamp >= until {
+                break;
+            }
+            if let Some(k) = d.angle {
+                assert_eq!(k * ap, d.stamp, "angle slot off its instant");
+                flat.push((d.stamp, false));
+            }
+            if d.truth {
+                flat.push((d.stamp, true));
+            }
+            batches.push(d);
+            s.advance(&d);
+        }
+        (flat, batches)
+    }
+
+    #[test]
+    fn default_rates_put_every_truth_with_the_angle_sample_of_its_instant() {
+        // 50 Hz angles, 10 Hz truth, starting mid-period.
+        let after = 1_700_000_000_012_345;
+        let until = after + 2_000_000;
+        let (flat, batches) = flattened(after, 20_000, 100_000, until);
+        assert_eq!(flat, merged(after, 20_000, 100_000, until));
+        assert_eq!(batches.len(), 100);
+        assert!(batches.windows(2).all(|w| w[0].stamp < w[1].stamp));
+        let with_truth: Vec<&Due> = batches.iter().filter(|d| d.truth).collect();
+        assert_eq!(with_truth.len(), 20);
+        // A truth instant is never a batch of its own: computed with the angle sample, before
+        // the wait, not after the angle sample is sent at the frame's instant.
+        assert!(
+            with_truth
+                .iter()
+                .all(|d| d.angle.is_some() && d.stamp % 100_000 == 0)
+        );
+    }
+
+    #[test]
+    fn rates_that_do_not_divide_give_the_same_messages_in_the_same_order() {
+        for (ap, tp) in [
+            (30_000, 100_000),
+            (7_000, 3_000),
+            (100_000, 100_000),
+            (1, 1),
+        ] {
+            let after = 999_999;
+            let until = after + 1_000_000;
+            let (flat, batches) = flattened(after, ap, tp, until);
+            assert_eq!(flat, merged(after, ap, tp, until), "periods {ap} / {tp}");
+            assert!(batches.windows(2).all(|w| w[0].stamp < w[1].stamp));
+            assert!(batches.iter().all(|d| d.angle.is_some() || d.truth));
+        }
+    }
+
+    #[test]
+    fn skip_past_drops_whole_missed_periods_of_both_streams() {
+        let mut s = Streams::new(0, 20_000, 100_000);
+        assert_eq!(s.peek().stamp, 20_000);
+        // At 250 ms the instants at or before 230 ms (angles) and 150 ms (truth) are a whole
+        // period late: angles 20..=220 (11) and truth 100 (1) are skipped.
+        assert_eq!(s.skip_past(250_000), 12);
+        let d = s.peek();
+        assert_eq!(
+            d,
+            Due {
+                stamp: 200_000,
+                angle: None,
+                truth: true
+            }
+        );
+        s.advance(&d);
+        assert_eq!(s.peek().stamp, 240_000);
+    }
 }

@@ -15,12 +15,28 @@
 //! `processing_us`: from the decoded frame to the finished status) and the rest (latency minus
 //! processing: the transport, the decoding of the 1.3 MB message and the scheduling of the
 //! detector's thread). The CPU time each program used in the window (from `/proc/PID/stat`) is
-//! printed too, to see who competes with the detector for the cores.
+//! printed too, and the whole machine's busy, idle and steal time (`/proc/stat`), to see who
+//! competes with the detector for the cores.
+//!
+//! **Machine pauses.** This VM (Firecracker, 2 vCPUs) stops as a whole now and then: every CPU
+//! at once, for 5-90 ms, with no steal time accounted. No guest program can avoid that, so the
+//! bench measures it beside the latency. A pause monitor runs one thread per CPU, each pinned to
+//! its CPU (`taskset -p` on its own thread id) and at SCHED_FIFO priority 1 (`chrt`; a busy
+//! core then does not delay it; `--monitor-policy other` leaves the default policy), sleeping
+//! 1 ms in a loop and recording every wake-up more than `--pause-threshold-ms` (default 5) late
+//! as the interval [expected wake, actual wake] on the `Instant` clock of the arrivals. A
+//! machine pause is a moment inside such an interval of every thread (their intersection); the
+//! bench prints their count, rate, total and longest in the window. A frame is touched by a
+//! pause when one overlaps [its arrival, its status's arrival], or in a second count the wider
+//! [its publication (its `utime`, on this clock), its status's arrival]: the detector may get
+//! the frame before this listener does, and a pause while the frame travels delays it as well.
+//! For each of the two, the latency and processing percentiles of the frames NOT touched show
+//! what the software does outside the pauses. The monitor costs about 2,000 wake-ups a second.
 //!
 //! ```text
 //! cargo build --release -p lidar-publisher -p angle-publisher -p tunnel-detector
 //! cargo bench -p tunnel-detector --bench latency -- [--seconds 30] [--mode kinematic|paper] [--warmup 3]
-//!     [--lidar-set publishers.lidar_schedule=ahead]
+//!     [--lidar-set publishers.lidar_schedule=ahead] [--pause-threshold-ms 5] [--monitor-policy fifo|other]
 //! ```
 
 use std::cell::RefCell;
@@ -28,6 +44,8 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::rc::Rc;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use lcm::{Lcm, Message};
@@ -43,6 +61,13 @@ options:
   --mode M          kinematic (default; starts angle-publisher too) or paper
   --lidar-set K=V   passed to lidar-publisher as `--set K=V` (repeatable), e.g.
                     publishers.lidar_schedule=ahead
+  --pause-threshold-ms T
+                    a pause monitor's 1 ms sleep waking more than T ms late counts as a
+                    stall of its thread (default 5)
+  --monitor-policy P
+                    scheduling of the pause monitor's threads: fifo (default; SCHED_FIFO 1
+                    via `chrt`, so a busy core does not delay them) or other (the default
+                    time-sharing policy)
   --help            this text
 
 Needs the release publishers: cargo build --release -p lidar-publisher -p angle-publisher";
@@ -52,6 +77,8 @@ struct Args {
     warmup: f64,
     mode: String,
     lidar_set: Vec<String>,
+    pause_threshold: Duration,
+    monitor_fifo: bool,
 }
 
 fn parse_args() -> Result<Args, String> {
@@ -60,6 +87,8 @@ fn parse_args() -> Result<Args, String> {
         warmup: 3.0,
         mode: "kinematic".into(),
         lidar_set: Vec::new(),
+        pause_threshold: Duration::from_millis(5),
+        monitor_fifo: true,
     };
     let mut it = std::env::args().skip(1);
     while let Some(arg) = it.next() {
@@ -70,6 +99,15 @@ fn parse_args() -> Result<Args, String> {
             "--warmup" => a.warmup = num(&value("--warmup")?)?,
             "--mode" => a.mode = value("--mode")?,
             "--lidar-set" => a.lidar_set.push(value("--lidar-set")?),
+            "--pause-threshold-ms" => {
+                a.pause_threshold =
+                    Duration::from_secs_f64(num(&value("--pause-threshold-ms")?)? / 1e3)
+            }
+            "--monitor-policy" => match value("--monitor-policy")?.as_str() {
+                "fifo" => a.monitor_fifo = true,
+                "other" => a.monitor_fifo = false,
+                v => return Err(format!("--monitor-policy must be fifo or other, not {v:?}")),
+            },
             "--help" | "-h" => {
                 println!("{HELP}");
                 std::process::exit(0);
@@ -91,7 +129,7 @@ fn parse_args() -> Result<Args, String> {
 fn num(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
-        _ => Err(format!("not a duration in seconds: {s:?}")),
+        _ => Err(format!("not a non-negative number: {s:?}")),
     }
 }
 
@@ -194,6 +232,20 @@ fn cpu_time(pid: u32) -> Option<Duration> {
     Some(Duration::from_secs_f64(ticks as f64 / hz))
 }
 
+/// The first eight fields of /proc/stat's `cpu` line (clock ticks of all CPUs): user, nice,
+/// system, idle, iowait, irq, softirq, steal.
+fn machine_cpu() -> Option<[u64; 8]> {
+    let stat = std::fs::read_to_string("/proc/stat").ok()?;
+    let line = stat.lines().find(|l| l.starts_with("cpu "))?;
+    let v: Vec<u64> = line
+        .split_whitespace()
+        .skip(1)
+        .take(8)
+        .map(|x| x.parse().ok())
+        .collect::<Option<_>>()?;
+    v.try_into().ok()
+}
+
 /// `getconf CLK_TCK` (100 on Linux unless the kernel is unusual).
 fn clock_ticks_per_second() -> f64 {
     Command::new("getconf")
@@ -226,6 +278,148 @@ fn now_utime() -> i64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_or(0, |d| d.as_micros() as i64)
+}
+
+/// One pause-monitor thread per CPU: each pins itself to its CPU (`taskset -p` on its own thread
+/// id, no `unsafe`), optionally takes SCHED_FIFO priority 1 (`chrt`), then sleeps 1 ms in a loop
+/// and records every wake-up later than the threshold as the interval [expected wake, actual
+/// wake] on the `Instant` clock of the frame and status arrivals. A stall seen by every thread
+/// at once (the intersection of their intervals) is a pause of the whole machine: no guest
+/// program ran on any CPU then.
+struct PauseMonitor {
+    stop: Arc<AtomicBool>,
+    threads: Vec<std::thread::JoinHandle<Stalls>>,
+}
+
+/// What one monitor thread saw.
+struct Stalls {
+    /// How the thread was set up: "pinned to CPU n, SCHED_FIFO 1", or why not.
+    setup: String,
+    wakes: u64,
+    late: Vec<(Instant, Instant)>,
+}
+
+impl PauseMonitor {
+    fn start(threshold: Duration, fifo: bool) -> Self {
+        let cpus = std::thread::available_parallelism().map_or(2, |n| n.get());
+        let stop = Arc::new(AtomicBool::new(false));
+        let threads = (0..cpus)
+            .map(|cpu| {
+                let stop = stop.clone();
+                std::thread::spawn(move || {
+                    let setup = setup_monitor_thread(cpu, fifo);
+                    let period = Duration::from_millis(1);
+                    let (mut wakes, mut late) = (0u64, Vec::new());
+                    while !stop.load(Ordering::Relaxed) {
+                        let before = Instant::now();
+                        std::thread::sleep(period);
+                        let woke = Instant::now();
+                        wakes += 1;
+                        let expected = before + period;
+                        if woke.saturating_duration_since(expected) > threshold {
+                            late.push((expected, woke));
+                        }
+                    }
+                    Stalls { setup, wakes, late }
+                })
+            })
+            .collect();
+        Self { stop, threads }
+    }
+
+    fn finish(self) -> Vec<Stalls> {
+        self.stop.store(true, Ordering::Relaxed);
+        self.threads
+            .into_iter()
+            .filter_map(|t| t.join().ok())
+            .collect()
+    }
+}
+
+/// Pins the calling thread to `cpu` and, if `fifo`, gives it SCHED_FIFO priority 1, with the
+/// `taskset` and `chrt` programs on its thread id; returns what was done.
+fn setup_monitor_thread(cpu: usize, fifo: bool) -> String {
+    // `/proc/thread-self` -> "PID/task/TID".
+    let tid = match std::fs::read_link("/proc/thread-self") {
+        Ok(p) => p
+            .file_name()
+            .map(|f| f.to_string_lossy().into_owned())
+            .unwrap_or_default(),
+        Err(e) => return format!("not pinned (/proc/thread-self: {e})"),
+    };
+    let run = |prog: &str, args: &[&str]| {
+        Command::new(prog)
+            .args(args)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|st| st.success())
+    };
+    let mut setup = if run("taskset", &["-p", "-c", &cpu.to_string(), &tid]) {
+        format!("CPU {cpu}")
+    } else {
+        format!("CPU {cpu}: NOT pinned (taskset failed)")
+    };
+    if fifo {
+        if run("chrt", &["-f", "-p", "1", &tid]) {
+            setup.push_str(" SCHED_FIFO 1");
+        } else {
+            setup.push_str(" NOT SCHED_FIFO (chrt failed)");
+        }
+    }
+    setup
+}
+
+/// The intersection of sorted lists of disjoint intervals: the moments inside an interval of
+/// every list.
+fn intersect_all(lists: &[Vec<(Instant, Instant)>]) -> Vec<(Instant, Instant)> {
+    let Some((first, others)) = lists.split_first() else {
+        return Vec::new();
+    };
+    let mut acc = first.clone();
+    for b in others {
+        let mut out = Vec::new();
+        let (mut i, mut j) = (0, 0);
+        while i < acc.len() && j < b.len() {
+            let lo = acc[i].0.max(b[j].0);
+            let hi = acc[i].1.min(b[j].1);
+            if lo < hi {
+                out.push((lo, hi));
+            }
+            if acc[i].1 < b[j].1 {
+                i += 1;
+            } else {
+                j += 1;
+            }
+        }
+        acc = out;
+    }
+    acc
+}
+
+/// The parts of `intervals` inside [from, to).
+fn clip(intervals: &[(Instant, Instant)], from: Instant, to: Instant) -> Vec<(Instant, Instant)> {
+    intervals
+        .iter()
+        .map(|&(a, b)| (a.max(from), b.min(to)))
+        .filter(|(a, b)| a < b)
+        .collect()
+}
+
+/// Whether [a, b] overlaps one of the sorted, disjoint `pauses`.
+fn touches(pauses: &[(Instant, Instant)], a: Instant, b: Instant) -> bool {
+    // The first pause ending after a.
+    let k = pauses.partition_point(|p| p.1 <= a);
+    pauses.get(k).is_some_and(|p| p.0 < b)
+}
+
+/// Frames split by whether a machine pause touched them: the count of touched ones, the sorted
+/// latencies and processing times of the others.
+#[derive(Default)]
+struct Split {
+    touched: usize,
+    lat: Vec<Duration>,
+    processing: Vec<Duration>,
 }
 
 #[derive(Default)]
@@ -308,6 +502,7 @@ fn run(args: &Args) -> Result<(), String> {
         args.seconds,
         load_average()
     );
+    let monitor = PauseMonitor::start(args.pause_threshold, args.monitor_fifo);
     let mut procs = Procs(Vec::new());
     let mode = format!("tunnel.mode={}", args.mode);
     procs.spawn(
@@ -344,14 +539,14 @@ fn run(args: &Args) -> Result<(), String> {
         lcm.handle_timeout(Duration::from_millis(50))
             .map_err(|e| e.to_string())?;
         if cpu_from.is_none() && Instant::now() >= measure_from {
-            cpu_from = Some((Instant::now(), procs.cpu_times()));
+            cpu_from = Some((Instant::now(), procs.cpu_times(), machine_cpu()));
         }
         if last_check.elapsed() > Duration::from_secs(1) {
             procs.check_running()?;
             last_check = Instant::now();
         }
     }
-    let cpu_to = (Instant::now(), procs.cpu_times());
+    let cpu_to = (Instant::now(), procs.cpu_times(), machine_cpu());
     let load_end = load_average();
     // The publisher stops; the last frames' statuses may still come.
     procs.stop("lidar-publisher");
@@ -360,6 +555,7 @@ fn run(args: &Args) -> Result<(), String> {
         lcm.handle_timeout(Duration::from_millis(50))
             .map_err(|e| e.to_string())?;
     }
+    let stalls = monitor.finish();
     procs.stop("angle-publisher");
     procs.stop("tunnel-detector");
 
@@ -384,6 +580,13 @@ fn run(args: &Args) -> Result<(), String> {
     let mut missed = 0usize;
     let mut early = 0usize;
     let mut states: HashMap<i8, usize> = HashMap::new();
+    let lates: Vec<Vec<(Instant, Instant)>> = stalls.iter().map(|s| s.late.clone()).collect();
+    let pauses = intersect_all(&lates);
+    // The frames a machine pause touched, and the others' figures, for two windows: [0] from
+    // the frame's arrival here (the latency's own span), [1] from its publication (its utime on
+    // this clock: the detector may have the frame before this listener does, and a pause while
+    // the frame travels or is decoded delays the detector too).
+    let mut split: [Split; 2] = Default::default();
     for f in &window {
         match status_of.get(&f.0) {
             Some(&(state, at, proc_us, status_utime)) => {
@@ -397,6 +600,18 @@ fn run(args: &Args) -> Result<(), String> {
                 lat.push(l);
                 processing.push(p);
                 rest.push(l.saturating_sub(p));
+                // The frame's publication stamp on this clock: its arrival less its lateness.
+                let stamp_at =
+                    f.2.checked_sub(Duration::from_micros(f.3.max(0) as u64))
+                        .unwrap_or(f.2);
+                for (sp, from) in split.iter_mut().zip([f.2, stamp_at.min(f.2)]) {
+                    if touches(&pauses, from, at.max(f.2)) {
+                        sp.touched += 1;
+                    } else {
+                        sp.lat.push(l);
+                        sp.processing.push(p);
+                    }
+                }
             }
             None => missed += 1,
         }
@@ -404,6 +619,10 @@ fn run(args: &Args) -> Result<(), String> {
     lat.sort();
     processing.sort();
     rest.sort();
+    for sp in &mut split {
+        sp.lat.sort();
+        sp.processing.sort();
+    }
     stamp_to_stamp.sort();
     let n = window.len();
     let span = match (window.first(), window.last()) {
@@ -519,7 +738,60 @@ fn run(args: &Args) -> Result<(), String> {
             quartet(&stamp_to_stamp)
         );
     }
-    if let Some((t_from, from)) = cpu_from {
+    let in_window = clip(&pauses, measure_from, measure_to);
+    let total: Duration = in_window.iter().map(|p| p.1 - p.0).sum();
+    let longest = in_window
+        .iter()
+        .map(|p| p.1 - p.0)
+        .max()
+        .unwrap_or_default();
+    println!(
+        "pause monitor ({} threads, 1 ms sleeps, late by > {}): {}",
+        stalls.len(),
+        ms(args.pause_threshold),
+        stalls
+            .iter()
+            .map(|s| format!(
+                "[{}: {} wake-ups, {} late in the window]",
+                s.setup,
+                s.wakes,
+                clip(&s.late, measure_from, measure_to).len()
+            ))
+            .collect::<Vec<_>>()
+            .join(" ")
+    );
+    println!(
+        "machine pauses (every monitor thread stalled at once) in the window: {} ({:.2} /s), total {} ({:.2} % of the window), longest {}",
+        in_window.len(),
+        in_window.len() as f64 / args.seconds.max(1e-9),
+        ms(total),
+        100.0 * total.as_secs_f64() / args.seconds.max(1e-9),
+        ms(longest)
+    );
+    for (sp, span) in split
+        .iter()
+        .zip(["[arrival, status arrival]", "[utime, status arrival]"])
+    {
+        if lat.is_empty() {
+            break;
+        }
+        println!(
+            "frames whose {span} overlaps a machine pause: {} of {} ({:.1} %)",
+            sp.touched,
+            lat.len(),
+            100.0 * sp.touched as f64 / lat.len() as f64
+        );
+        if !sp.lat.is_empty() {
+            println!(
+                "  the {} others: latency {}; detector processing {}",
+                sp.lat.len(),
+                quartet(&sp.lat),
+                quartet(&sp.processing)
+            );
+        }
+    }
+    if let Some((t_from, from, machine_from)) = &cpu_from {
+        let (t_from, from) = (*t_from, from);
         let wall = cpu_to.0.duration_since(t_from).as_secs_f64().max(1e-9);
         let parts: Vec<String> = cpu_to
             .1
@@ -536,6 +808,19 @@ fn run(args: &Args) -> Result<(), String> {
             })
             .collect();
         println!("CPU in the window (100 % = one core): {}", parts.join(", "));
+        if let (Some(a), Some(b)) = (machine_from, &cpu_to.2) {
+            let hz = clock_ticks_per_second();
+            let d = |i: usize| b[i].saturating_sub(a[i]) as f64 / hz;
+            let pct = |x: f64| 100.0 * x / wall;
+            // /proc/stat: user nice system idle iowait irq softirq steal.
+            let busy: f64 = [0, 1, 2, 5, 6].iter().map(|&i| d(i)).sum();
+            println!(
+                "whole machine in the window (/proc/stat, 100 % = one core): busy {:.0} %, idle {:.0} %, steal {:.0} %",
+                pct(busy),
+                pct(d(3) + d(4)),
+                pct(d(7))
+            );
+        }
     }
     println!("load average at the end: {load_end}");
     let _ = std::fs::remove_dir_all(&dir);
