@@ -659,6 +659,8 @@ struct Outcome {
     bucket: usize,
     environment: usize,
     clusters: usize,
+    /// The refinement's work: voxel pairs, original point pairs.
+    refined: (usize, usize),
 }
 
 /// `DETECTOR_REPEAT=N` over the frame set: every frame judged `N` times in turn (frame 0, 1,
@@ -685,6 +687,7 @@ fn repeat_frames(n: usize, frames: &[Frame], config: TunnelConfig) {
                     bucket: r.counts.bucket,
                     environment: r.counts.environment,
                     clusters: r.counts.clusters,
+                    refined: r.counts.refined,
                 });
             }
         }
@@ -709,7 +712,7 @@ fn repeat_frames(n: usize, frames: &[Frame], config: TunnelConfig) {
             .map(|(s, v)| format!("{s} {v:.0}"))
             .collect();
         eprintln!(
-            "{name} frame {k:2} t {:6.3}: {} {:.3} m; wall {:.0} | {} | voxels {} bucket {} env {} clusters {}{}",
+            "{name} frame {k:2} t {:6.3}: {} {:.3} m; wall {:.0} | {} | voxels {} bucket {} env {} clusters {} refined pairs {}/{}{}",
             f.id.t,
             o.state,
             o.clearance,
@@ -719,6 +722,8 @@ fn repeat_frames(n: usize, frames: &[Frame], config: TunnelConfig) {
             o.bucket,
             o.environment,
             o.clusters,
+            o.refined.0,
+            o.refined.1,
             o.fault
                 .as_ref()
                 .map(|e| format!(" ({e})"))
@@ -740,18 +745,34 @@ fn repeat_frames(n: usize, frames: &[Frame], config: TunnelConfig) {
     for (j, s) in STAGE_NAMES.iter().enumerate() {
         line(s, &stage_med.iter().map(|m| m[j]).collect::<Vec<_>>());
     }
-    let summary: Vec<String> = ["voxels", "bucket", "env", "clusters"]
-        .iter()
-        .enumerate()
-        .map(|(j, label)| {
-            let mut v: Vec<usize> = outcomes
-                .iter()
-                .map(|o| [o.voxels, o.bucket, o.environment, o.clusters][j])
-                .collect();
-            let med = median(&mut v);
-            format!("{label} {}/{med}/{}", v[0], v[v.len() - 1])
-        })
-        .collect();
+    let summary: Vec<String> = [
+        "voxels",
+        "bucket",
+        "env",
+        "clusters",
+        "refined voxel pairs",
+        "refined point pairs",
+    ]
+    .iter()
+    .enumerate()
+    .map(|(j, label)| {
+        let mut v: Vec<usize> = outcomes
+            .iter()
+            .map(|o| {
+                [
+                    o.voxels,
+                    o.bucket,
+                    o.environment,
+                    o.clusters,
+                    o.refined.0,
+                    o.refined.1,
+                ][j]
+            })
+            .collect();
+        let med = median(&mut v);
+        format!("{label} {}/{med}/{}", v[0], v[v.len() - 1])
+    })
+    .collect();
     eprintln!(
         "{name} frames counts (min/median/max): {}",
         summary.join(", ")
