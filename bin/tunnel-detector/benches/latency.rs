@@ -174,11 +174,13 @@ impl Procs {
         }
     }
 
-    /// CPU time (user + system) each running child has used so far.
+    /// CPU time (user + system) each running child, and this bench (listener and pause
+    /// monitor), has used so far.
     fn cpu_times(&self) -> Vec<(String, Option<Duration>)> {
         self.0
             .iter()
             .map(|(n, c, _)| (n.clone(), cpu_time(c.id())))
+            .chain([("this bench".to_owned(), cpu_time(std::process::id()))])
             .collect()
     }
 
@@ -793,16 +795,18 @@ fn run(args: &Args) -> Result<(), String> {
     if let Some((t_from, from, machine_from)) = &cpu_from {
         let (t_from, from) = (*t_from, from);
         let wall = cpu_to.0.duration_since(t_from).as_secs_f64().max(1e-9);
+        let mut ours = 0.0;
         let parts: Vec<String> = cpu_to
             .1
             .iter()
             .map(|(name, to)| {
                 let before = from.iter().find(|f| &f.0 == name).and_then(|f| f.1);
                 match (before, to) {
-                    (Some(a), Some(b)) => format!(
-                        "{name} {:.0} %",
-                        100.0 * b.saturating_sub(a).as_secs_f64() / wall
-                    ),
+                    (Some(a), Some(b)) => {
+                        let pct = 100.0 * b.saturating_sub(a).as_secs_f64() / wall;
+                        ours += pct;
+                        format!("{name} {pct:.0} %")
+                    }
                     _ => format!("{name} ?"),
                 }
             })
@@ -815,8 +819,9 @@ fn run(args: &Args) -> Result<(), String> {
             // /proc/stat: user nice system idle iowait irq softirq steal.
             let busy: f64 = [0, 1, 2, 5, 6].iter().map(|&i| d(i)).sum();
             println!(
-                "whole machine in the window (/proc/stat, 100 % = one core): busy {:.0} %, idle {:.0} %, steal {:.0} %",
+                "whole machine in the window (/proc/stat, 100 % = one core): busy {:.0} % (other programs than the above {:.0} %), idle {:.0} %, steal {:.0} %",
                 pct(busy),
+                (pct(busy) - ours).max(0.0),
                 pct(d(3) + d(4)),
                 pct(d(7))
             );
