@@ -506,6 +506,10 @@ fn repeat(n: usize) {
         "frames_paper",
         "frames_kinematic",
     ];
+    if n == 0 {
+        eprintln!("DETECTOR_REPEAT=0: nothing to run");
+        return;
+    }
     if !known.contains(&only.as_str()) {
         eprintln!(
             "DETECTOR_ONLY={only}: unknown, expected one of {:?}",
