@@ -377,16 +377,67 @@ fn closest_pair_far(queries: &[Point], index: &NearestIndex) -> Option<ClosestPa
     let first = queries.iter().find(|q| q.iter().all(|c| c.is_finite()))?;
     let mut best = (index.nearest(first)?.distance, usize::MAX);
     let qindex = NearestIndex::new(queries);
-    for t in &index.points {
+    // The queries' bounding box: a target farther than the best distance from it is farther
+    // from every query. Whole columns of target cells are skipped by it (with a cell of slack
+    // for the rounding of the cell assignment), then single targets (exactly: the box distance
+    // is at most the distance to any query, in floating point too, both being sums of squared
+    // exact differences rounded alike).
+    let (mut qlo, mut qhi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    for q in &qindex.points {
+        for k in 0..3 {
+            qlo[k] = qlo[k].min(q[k] as f64);
+            qhi[k] = qhi[k].max(q[k] as f64);
+        }
+    }
+    let gap = |v: f64, lo: f64, hi: f64| (lo - v).max(v - hi).max(0.0);
+    let h = index.h;
+    let o = index.origin;
+    for x in 0..index.dims[0] {
         // Inclusive of the best distance (a hair wider for the rounding of `r * r`): a query
         // with a lower index at the same distance must be seen.
         let r = best.0 * (1.0 + 1e-9);
-        qindex.for_each_within(t, r, |qi, d2| {
-            let d = d2.sqrt();
-            if d < best.0 || (d == best.0 && qi < best.1) {
-                best = (d, qi);
+        let cx = o[0] + (x as f64 + 0.5) * h;
+        let gx = (gap(cx, qlo[0], qhi[0]) - h).max(0.0);
+        if gx > r {
+            continue;
+        }
+        for y in 0..index.dims[1] {
+            let r = best.0 * (1.0 + 1e-9);
+            let cy = o[1] + (y as f64 + 0.5) * h;
+            let gy = (gap(cy, qlo[1], qhi[1]) - h).max(0.0);
+            if gx * gx + gy * gy > r * r {
+                continue;
             }
-        });
+            let z0 = floor_clamped(
+                (qlo[2] - r - o[2]) / h - 1.0,
+                0.0,
+                (index.dims[2] - 1) as f64,
+            );
+            let z1 = floor_clamped(
+                (qhi[2] + r - o[2]) / h + 1.0,
+                -1.0,
+                (index.dims[2] - 1) as f64,
+            );
+            if z0 > z1 {
+                continue;
+            }
+            let column = (x * index.dims[1] + y) * index.dims[2];
+            let a = index.offsets[(column + z0) as usize] as usize;
+            let b = index.offsets[(column + z1 + 1) as usize] as usize;
+            for t in &index.points[a..b] {
+                let r = best.0 * (1.0 + 1e-9);
+                let g = [0, 1, 2].map(|k| gap(t[k] as f64, qlo[k], qhi[k]));
+                if g[0] * g[0] + g[1] * g[1] + g[2] * g[2] > r * r {
+                    continue;
+                }
+                qindex.for_each_within(t, r, |qi, d2| {
+                    let d = d2.sqrt();
+                    if d < best.0 || (d == best.0 && qi < best.1) {
+                        best = (d, qi);
+                    }
+                });
+            }
+        }
     }
     let qi = best.1;
     let q = queries.get(qi)?;
