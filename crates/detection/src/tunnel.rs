@@ -600,10 +600,10 @@ impl TunnelDetector {
             }
         };
         r.times.segment_us = us(t);
-        let mut bucket = Vec::new();
-        let mut env = Vec::new();
-        let mut bucket_ids = Vec::new();
-        let mut env_ids = Vec::new();
+        let mut bucket = Vec::with_capacity(grid.len());
+        let mut env = Vec::with_capacity(grid.len());
+        let mut bucket_ids = Vec::with_capacity(grid.len());
+        let mut env_ids = Vec::with_capacity(grid.len());
         for (v, (p, role)) in grid.centroids.iter().zip(&roles).enumerate() {
             match role {
                 Role::Bucket => {

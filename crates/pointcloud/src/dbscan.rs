@@ -303,8 +303,8 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
         .iter()
         .map(|&i| points[i as usize].map(|x| x as f64))
         .collect();
-    let mut start: Vec<u32> = Vec::new();
-    let mut cell_key: Vec<u64> = Vec::new();
+    let mut start: Vec<u32> = Vec::with_capacity(n + 2);
+    let mut cell_key: Vec<u64> = Vec::with_capacity(n + 1);
     let mut last = u64::MAX; // never a key: keys are padded by one cell
     for (s, &k) in sorted_keys.iter().enumerate() {
         if k != last {

@@ -104,10 +104,12 @@ pub(super) fn voxel_grid(points: &[Point], leaf: f64) -> Option<Result<VoxelGrid
     // array of 64 voxel ids (0 = empty, else id + 1). Neighbouring points hit the same block, so
     // the lookups stay in the L1 cache and their branches are predictable.
     let mut blocks = KeyMap::with_capacity(points.len() / 64 + 64);
-    let mut slots: Vec<u32> = Vec::new();
-    let mut sums: Vec<[f64; 3]> = Vec::new();
-    let mut counts: Vec<u32> = Vec::new();
-    let mut keys: Vec<u64> = Vec::new();
+    // Capacities for a LiDAR frame at the paper's leaf (about 10 points per voxel, 4 voxels per
+    // block): no reallocation and copy while the voxels arrive, only address space reserved.
+    let mut slots: Vec<u32> = Vec::with_capacity(points.len() / 32 * 64 + 64);
+    let mut sums: Vec<[f64; 3]> = Vec::with_capacity(points.len() / 4 + 16);
+    let mut counts: Vec<u32> = Vec::with_capacity(points.len() / 4 + 16);
+    let mut keys: Vec<u64> = Vec::with_capacity(points.len() / 4 + 16);
     let mut voxel_of_point: Vec<u32> = Vec::with_capacity(points.len());
     let mut cur_block = u64::MAX; // never a block key
     let mut base = 0usize;
