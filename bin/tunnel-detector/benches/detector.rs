@@ -29,7 +29,10 @@
 //!   refinement `lhd_pointcloud::refine::closest_original_pair`.
 //! - `judge_frames/{paper,kinematic}`: the frame set judged in turn (each iteration the next frame,
 //!   cycling), so no branch predictor or cache trains on one input; wall time per judge, i.e. the
-//!   mean over the set. The detector's configuration is the `[tunnel]` section of
+//!   mean over the set. Before each judge (untimed) the frame is copied into a fresh vector, as
+//!   the program's message decoder does: the points are in the cache as in the running system
+//!   (without the copy the range filter reads a frame last touched 30 frames ago: ~0.5 ms instead
+//!   of ~0.25 ms on this machine). The detector's configuration is the `[tunnel]` section of
 //!   `config/tunnel-detector.toml` (the running system's), with the mode set per group.
 //!
 //! `cargo bench -p tunnel-detector --bench detector` (e.g. `-- judge_frames` for the set only).
@@ -379,6 +382,12 @@ fn running_config() -> TunnelConfig {
     c
 }
 
+/// The frame as the program holds it when it judges: a vector just written by the message
+/// decoder (`output::points_of`), so in the cache, not 30 frames (40 MB) ago. Not timed.
+fn decoded(points: &[[f32; 3]]) -> Vec<[f32; 3]> {
+    std::hint::black_box(points.to_vec())
+}
+
 fn mode_name(mode: Mode) -> String {
     format!("{mode:?}").to_lowercase()
 }
@@ -432,10 +441,17 @@ fn bench(c: &mut Criterion) {
             .collect();
         let mut next = 0;
         grp.bench_function(mode_name(mode), |b| {
-            b.iter(|| {
-                let (points, pose) = work[next];
-                next = (next + 1) % work.len();
-                det.judge(points, pose)
+            b.iter_custom(|iters| {
+                let mut total = Duration::ZERO;
+                for _ in 0..iters {
+                    let (points, pose) = work[next];
+                    next = (next + 1) % work.len();
+                    let decoded = decoded(points);
+                    let t0 = Instant::now();
+                    std::hint::black_box(det.judge(&decoded, pose));
+                    total += t0.elapsed();
+                }
+                total
             })
         });
     }
@@ -678,8 +694,9 @@ fn repeat_frames(n: usize, frames: &[Frame], config: TunnelConfig) {
     let mut outcomes: Vec<Outcome> = Vec::new();
     for rep in 0..n {
         for (k, f) in frames.iter().enumerate() {
+            let decoded = decoded(&f.points);
             let t0 = Instant::now();
-            let r = std::hint::black_box(det.judge(&f.points, f.pose(config.mode)));
+            let r = std::hint::black_box(det.judge(&decoded, f.pose(config.mode)));
             wall[k].push(t0.elapsed().as_secs_f64() * 1e6);
             stages[k].push(stage_us(&r.times));
             if rep == 0 {
