@@ -85,8 +85,8 @@ pub fn json_line(cloud: &PointCloud, s: &CollisionStatus, r: &TunnelResult) -> S
             "bucket": c.bucket,
             "tunnel": c.environment,
             "machine": c.machine,
-            "refined_bucket_points": c.refined.0,
-            "refined_tunnel_points": c.refined.1,
+            "refined_voxel_pairs": c.refined.0,
+            "refined_point_pairs": c.refined.1,
         },
         "times_us": {
             "filter": t.filter_us,
