@@ -21,7 +21,7 @@
 //! **Machine pauses.** This VM (Firecracker, 2 vCPUs) stops as a whole now and then: every CPU
 //! at once, for 5-90 ms, with no steal time accounted. No guest program can avoid that, so the
 //! bench measures it beside the latency. A pause monitor runs one thread per CPU, each pinned to
-//! its CPU (`taskset -p` on its own thread id) and at SCHED_FIFO priority 1 (`chrt`; a busy
+//! its CPU (`taskset -p` on its own thread id) and at SCHED_FIFO priority 2 (`chrt`; a busy
 //! core then does not delay it; `--monitor-policy other` leaves the default policy), sleeping
 //! 1 ms in a loop and recording every wake-up more than `--pause-threshold-ms` (default 5) late
 //! as the interval [expected wake, actual wake] on the `Instant` clock of the arrivals. A
@@ -30,13 +30,21 @@
 //! pause when one overlaps [its arrival, its status's arrival], or in a second count the wider
 //! [its publication (its `utime`, on this clock), its status's arrival]: the detector may get
 //! the frame before this listener does, and a pause while the frame travels delays it as well.
-//! For each of the two, the latency and processing percentiles of the frames NOT touched show
-//! what the software does outside the pauses. The monitor costs about 2,000 wake-ups a second.
+//! A third count takes the wider window against a stall of ANY one monitor thread (the union):
+//! one CPU not running this program's highest-priority thread, either its vCPU not run by the
+//! host or kernel work on it. For each of the three, the latency and processing percentiles of
+//! the frames NOT touched show what the software does outside the stalls, and the five slowest
+//! frames outside the machine pauses are listed with each thread's stall time in them. The
+//! monitor costs about 2,000 wake-ups a second (the bench process uses about 9 % of a core, with
+//! its listener). On a machine shared with other work (builds), `--detector-policy fifo` starts
+//! the detector under `chrt -f 1` and puts this listener at the same priority, so that only the
+//! pauses, not the other programs, delay them: a diagnostic, not the production setting.
 //!
 //! ```text
 //! cargo build --release -p lidar-publisher -p angle-publisher -p tunnel-detector
 //! cargo bench -p tunnel-detector --bench latency -- [--seconds 30] [--mode kinematic|paper] [--warmup 3]
-//!     [--lidar-set publishers.lidar_schedule=ahead] [--pause-threshold-ms 5] [--monitor-policy fifo|other]
+//!     [--lidar-set publishers.lidar_schedule=ahead] [--pause-threshold-ms 5]
+//!     [--monitor-policy fifo|other] [--detector-policy other|fifo]
 //! ```
 
 use std::cell::RefCell;
@@ -65,9 +73,14 @@ options:
                     a pause monitor's 1 ms sleep waking more than T ms late counts as a
                     stall of its thread (default 5)
   --monitor-policy P
-                    scheduling of the pause monitor's threads: fifo (default; SCHED_FIFO 1
+                    scheduling of the pause monitor's threads: fifo (default; SCHED_FIFO 2
                     via `chrt`, so a busy core does not delay them) or other (the default
                     time-sharing policy)
+  --detector-policy P
+                    scheduling of tunnel-detector and of this bench's listener: other
+                    (default) or fifo (`chrt -f 1`: other programs' work on the cores,
+                    e.g. builds, no longer delays them; a diagnostic, to see the software
+                    apart from the CPU contention)
   --help            this text
 
 Needs the release publishers: cargo build --release -p lidar-publisher -p angle-publisher";
@@ -79,6 +92,7 @@ struct Args {
     lidar_set: Vec<String>,
     pause_threshold: Duration,
     monitor_fifo: bool,
+    detector_fifo: bool,
 }
 
 fn parse_args() -> Result<Args, String> {
@@ -89,6 +103,7 @@ fn parse_args() -> Result<Args, String> {
         lidar_set: Vec::new(),
         pause_threshold: Duration::from_millis(5),
         monitor_fifo: true,
+        detector_fifo: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(arg) = it.next() {
@@ -107,6 +122,15 @@ fn parse_args() -> Result<Args, String> {
                 "fifo" => a.monitor_fifo = true,
                 "other" => a.monitor_fifo = false,
                 v => return Err(format!("--monitor-policy must be fifo or other, not {v:?}")),
+            },
+            "--detector-policy" => match value("--detector-policy")?.as_str() {
+                "fifo" => a.detector_fifo = true,
+                "other" => a.detector_fifo = false,
+                v => {
+                    return Err(format!(
+                        "--detector-policy must be fifo or other, not {v:?}"
+                    ));
+                }
             },
             "--help" | "-h" => {
                 println!("{HELP}");
@@ -154,10 +178,19 @@ fn bin(name: &str) -> Result<PathBuf, String> {
 struct Procs(Vec<(String, Child, PathBuf)>);
 
 impl Procs {
-    fn spawn(&mut self, name: &str, args: &[&str], dir: &Path) -> Result<(), String> {
+    /// Starts a release binary; with `fifo`, under `chrt -f 1` (SCHED_FIFO priority 1; `chrt`
+    /// execs it, the process id stays the program's).
+    fn spawn(&mut self, name: &str, args: &[&str], dir: &Path, fifo: bool) -> Result<(), String> {
         let log = dir.join(format!("{name}.stderr"));
         let file = std::fs::File::create(&log).map_err(|e| format!("{}: {e}", log.display()))?;
-        let child = Command::new(bin(name)?)
+        let mut cmd = if fifo {
+            let mut c = Command::new("chrt");
+            c.args(["-f", "1"]).arg(bin(name)?);
+            c
+        } else {
+            Command::new(bin(name)?)
+        };
+        let child = cmd
             .args(args)
             .stdout(Stdio::null())
             .stderr(file)
@@ -295,7 +328,7 @@ struct PauseMonitor {
 
 /// What one monitor thread saw.
 struct Stalls {
-    /// How the thread was set up: "pinned to CPU n, SCHED_FIFO 1", or why not.
+    /// How the thread was set up: "CPU n SCHED_FIFO 2", or why not.
     setup: String,
     wakes: u64,
     late: Vec<(Instant, Instant)>,
@@ -338,7 +371,8 @@ impl PauseMonitor {
     }
 }
 
-/// Pins the calling thread to `cpu` and, if `fifo`, gives it SCHED_FIFO priority 1, with the
+/// Pins the calling thread to `cpu` and, if `fifo`, gives it SCHED_FIFO priority 2 (above a
+/// detector started with `--detector-policy fifo`, at 1), with the
 /// `taskset` and `chrt` programs on its thread id; returns what was done.
 fn setup_monitor_thread(cpu: usize, fifo: bool) -> String {
     // `/proc/thread-self` -> "PID/task/TID".
@@ -363,8 +397,8 @@ fn setup_monitor_thread(cpu: usize, fifo: bool) -> String {
         format!("CPU {cpu}: NOT pinned (taskset failed)")
     };
     if fifo {
-        if run("chrt", &["-f", "-p", "1", &tid]) {
-            setup.push_str(" SCHED_FIFO 1");
+        if run("chrt", &["-f", "-p", "2", &tid]) {
+            setup.push_str(" SCHED_FIFO 2");
         } else {
             setup.push_str(" NOT SCHED_FIFO (chrt failed)");
         }
@@ -399,6 +433,20 @@ fn intersect_all(lists: &[Vec<(Instant, Instant)>]) -> Vec<(Instant, Instant)> {
     acc
 }
 
+/// The union of sorted lists of disjoint intervals, as one sorted list of disjoint intervals.
+fn union_all(lists: &[Vec<(Instant, Instant)>]) -> Vec<(Instant, Instant)> {
+    let mut all: Vec<(Instant, Instant)> = lists.iter().flatten().copied().collect();
+    all.sort();
+    let mut out: Vec<(Instant, Instant)> = Vec::new();
+    for (a, b) in all {
+        match out.last_mut() {
+            Some(last) if a <= last.1 => last.1 = last.1.max(b),
+            _ => out.push((a, b)),
+        }
+    }
+    out
+}
+
 /// The parts of `intervals` inside [from, to).
 fn clip(intervals: &[(Instant, Instant)], from: Instant, to: Instant) -> Vec<(Instant, Instant)> {
     intervals
@@ -415,6 +463,16 @@ fn touches(pauses: &[(Instant, Instant)], a: Instant, b: Instant) -> bool {
     pauses.get(k).is_some_and(|p| p.0 < b)
 }
 
+fn state_name(s: i8) -> &'static str {
+    match s {
+        CollisionStatus::CLEAR => "CLEAR",
+        CollisionStatus::WARNING => "WARNING",
+        CollisionStatus::COLLISION => "COLLISION",
+        CollisionStatus::FAULT => "FAULT",
+        _ => "?",
+    }
+}
+
 /// Frames split by whether a machine pause touched them: the count of touched ones, the sorted
 /// latencies and processing times of the others.
 #[derive(Default)]
@@ -422,6 +480,19 @@ struct Split {
     touched: usize,
     lat: Vec<Duration>,
     processing: Vec<Duration>,
+    /// The others, to show the slowest.
+    frames: Vec<Untouched>,
+}
+
+/// A frame no pause touched.
+#[derive(Clone)]
+struct Untouched {
+    processing: Duration,
+    latency: Duration,
+    seq: i64,
+    state: i8,
+    /// [its utime (or arrival) on this clock, its status's arrival].
+    window: (Instant, Instant),
 }
 
 #[derive(Default)]
@@ -498,19 +569,38 @@ fn run(args: &Args) -> Result<(), String> {
         .map_err(|e| e.to_string())?;
 
     println!(
-        "latency bench: mode {}, url {url}, warm-up {} s, measuring {} s; load average {}",
+        "latency bench: mode {}{}, url {url}, warm-up {} s, measuring {} s; load average {}",
         args.mode,
+        if args.detector_fifo {
+            ", tunnel-detector and this listener at SCHED_FIFO 1"
+        } else {
+            ""
+        },
         args.warmup,
         args.seconds,
         load_average()
     );
     let monitor = PauseMonitor::start(args.pause_threshold, args.monitor_fifo);
+    if args.detector_fifo {
+        // This listener too, so that its own scheduling does not shift the arrivals; children
+        // (and threads) started from now on get the default policy back (`-R`).
+        let pid = std::process::id().to_string();
+        let ok = Command::new("chrt")
+            .args(["-f", "-R", "-p", "1", &pid])
+            .stdout(Stdio::null())
+            .status()
+            .is_ok_and(|st| st.success());
+        if !ok {
+            return Err("--detector-policy fifo: chrt on this listener failed".into());
+        }
+    }
     let mut procs = Procs(Vec::new());
     let mode = format!("tunnel.mode={}", args.mode);
     procs.spawn(
         "tunnel-detector",
         &["--lcm-url", &url, "--set", &mode],
         &dir,
+        args.detector_fifo,
     )?;
     let t = Instant::now();
     while seen.borrow().heartbeats == 0 {
@@ -522,7 +612,7 @@ fn run(args: &Args) -> Result<(), String> {
             .map_err(|e| e.to_string())?;
     }
     if args.mode == "kinematic" {
-        procs.spawn("angle-publisher", &["--lcm-url", &url], &dir)?;
+        procs.spawn("angle-publisher", &["--lcm-url", &url], &dir, false)?;
     }
     let mut lidar_args = vec!["--lcm-url".to_string(), url.clone()];
     for kv in &args.lidar_set {
@@ -530,7 +620,7 @@ fn run(args: &Args) -> Result<(), String> {
         lidar_args.push(kv.clone());
     }
     let lidar_args: Vec<&str> = lidar_args.iter().map(String::as_str).collect();
-    procs.spawn("lidar-publisher", &lidar_args, &dir)?;
+    procs.spawn("lidar-publisher", &lidar_args, &dir, false)?;
 
     let start = Instant::now();
     let measure_from = start + Duration::from_secs_f64(args.warmup);
@@ -588,7 +678,10 @@ fn run(args: &Args) -> Result<(), String> {
     // the frame's arrival here (the latency's own span), [1] from its publication (its utime on
     // this clock: the detector may have the frame before this listener does, and a pause while
     // the frame travels or is decoded delays the detector too).
-    let mut split: [Split; 2] = Default::default();
+    // [2]: the same wider window, against a stall of ANY monitor thread (one CPU not running
+    // this program's highest-priority thread: a vCPU the host did not run, or kernel work).
+    let any_stall = union_all(&lates);
+    let mut split: [Split; 3] = Default::default();
     for f in &window {
         match status_of.get(&f.0) {
             Some(&(state, at, proc_us, status_utime)) => {
@@ -606,12 +699,24 @@ fn run(args: &Args) -> Result<(), String> {
                 let stamp_at =
                     f.2.checked_sub(Duration::from_micros(f.3.max(0) as u64))
                         .unwrap_or(f.2);
-                for (sp, from) in split.iter_mut().zip([f.2, stamp_at.min(f.2)]) {
-                    if touches(&pauses, from, at.max(f.2)) {
+                let windows = [
+                    (f.2, &pauses),
+                    (stamp_at.min(f.2), &pauses),
+                    (stamp_at.min(f.2), &any_stall),
+                ];
+                for (sp, (from, against)) in split.iter_mut().zip(windows) {
+                    if touches(against, from, at.max(f.2)) {
                         sp.touched += 1;
                     } else {
                         sp.lat.push(l);
                         sp.processing.push(p);
+                        sp.frames.push(Untouched {
+                            processing: p,
+                            latency: l,
+                            seq: f.1,
+                            state,
+                            window: (from, at.max(f.2)),
+                        });
                     }
                 }
             }
@@ -763,22 +868,28 @@ fn run(args: &Args) -> Result<(), String> {
             .join(" ")
     );
     println!(
-        "machine pauses (every monitor thread stalled at once) in the window: {} ({:.2} /s), total {} ({:.2} % of the window), longest {}",
+        "machine pauses (every monitor thread stalled at once) in the window: {} ({:.2} /s; {} longer than 20 ms), total {} ({:.2} % of the window), longest {}",
         in_window.len(),
         in_window.len() as f64 / args.seconds.max(1e-9),
+        in_window
+            .iter()
+            .filter(|p| p.1 - p.0 > Duration::from_millis(20))
+            .count(),
         ms(total),
         100.0 * total.as_secs_f64() / args.seconds.max(1e-9),
         ms(longest)
     );
-    for (sp, span) in split
-        .iter()
-        .zip(["[arrival, status arrival]", "[utime, status arrival]"])
-    {
+    let spans = [
+        "[arrival, status arrival] overlaps a machine pause",
+        "[utime, status arrival] overlaps a machine pause",
+        "[utime, status arrival] overlaps a stall of any one monitor thread",
+    ];
+    for (sp, span) in split.iter().zip(spans) {
         if lat.is_empty() {
             break;
         }
         println!(
-            "frames whose {span} overlaps a machine pause: {} of {} ({:.1} %)",
+            "frames whose {span}: {} of {} ({:.1} %)",
             sp.touched,
             lat.len(),
             100.0 * sp.touched as f64 / lat.len() as f64
@@ -791,6 +902,35 @@ fn run(args: &Args) -> Result<(), String> {
                 quartet(&sp.processing)
             );
         }
+    }
+    // The slowest frames outside the pauses (wider window): what the pauses do not explain.
+    // The slowest frames outside the pauses (wider window): what the pauses do not explain,
+    // with the stall time each monitor thread alone saw in the frame's window.
+    let mut slow = split[1].frames.clone();
+    slow.sort_by_key(|f| std::cmp::Reverse(f.processing));
+    if !slow.is_empty() {
+        println!(
+            "  slowest of them (processing / latency, frame seq, state, stall of each monitor thread alone in [utime, status]): {}",
+            slow.iter()
+                .take(5)
+                .map(|f| {
+                    let (a, b) = f.window;
+                    let alone: Vec<String> = lates
+                        .iter()
+                        .map(|v| ms(clip(v, a, b).iter().map(|x| x.1 - x.0).sum()))
+                        .collect();
+                    format!(
+                        "{} / {} #{} {} [{}]",
+                        ms(f.processing),
+                        ms(f.latency),
+                        f.seq,
+                        state_name(f.state),
+                        alone.join(", ")
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join("; ")
+        );
     }
     if let Some((t_from, from, machine_from)) = &cpu_from {
         let (t_from, from) = (*t_from, from);
