@@ -732,20 +732,40 @@ impl TunnelDetector {
             return None;
         }
         let cut = d_v + 2.0 * self.cfg.delta();
-        let mut best: Option<(f64, Point)> = None;
-        for &(j, d) in &near {
-            if d > cut {
-                continue;
+        // Nearest voxels first; the distance to the hull changes by at most the distance moved,
+        // so a voxel whose centroid is more than its own radius (farthest member, with a slack
+        // for rounding) beyond the best original so far holds no closer original and is skipped,
+        // and once `d - delta` exceeds it no later voxel can. The minimum is over
+        // `(distance, voxel, original)`: the same original as a scan in environment order.
+        let mut order: Vec<(usize, f64)> = near.iter().copied().filter(|x| x.1 <= cut).collect();
+        order.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+        let slack = 1e-9;
+        let mut best: Option<(f64, usize, u32, Point)> = None;
+        for &(j, d) in &order {
+            let m = members.of(env_ids[j]);
+            if let Some(b) = best {
+                if d - self.cfg.delta() - slack > b.0 {
+                    break;
+                }
+                let c = env[j];
+                let rho = m
+                    .iter()
+                    .map(|&i| lhd_pointcloud::dist2(&originals[i as usize], &c))
+                    .fold(0.0f64, f64::max)
+                    .sqrt();
+                if d - rho * (1.0 + 1e-12) - slack > b.0 {
+                    continue;
+                }
             }
-            for &i in members.of(env_ids[j]) {
+            for &i in m {
                 let q = originals[i as usize];
                 let di = hd.distance(&to_p3(&q));
-                if best.is_none_or(|b| di < b.0) {
-                    best = Some((di, q));
+                if best.is_none_or(|b| di < b.0 || (di == b.0 && (j, i) < (b.1, b.2))) {
+                    best = Some((di, j, i, q));
                 }
             }
         }
-        let (d, q) = best?;
+        let (d, _, _, q) = best?;
         let proj = hd.closest(&to_p3(&q)).1;
         Some((d, [proj.x as f32, proj.y as f32, proj.z as f32], q))
     }
@@ -1152,6 +1172,40 @@ mod tests {
                 "gap {gap}: {} vs {want}",
                 r.observed_clearance
             );
+        }
+    }
+
+    #[test]
+    fn model_clearance_is_the_exact_minimum_over_original_points() {
+        // The model distance skips voxels by their centroids and radii: it must still be the
+        // minimum of the hull distance over every original point of the environment.
+        let lidar = Lidar {
+            columns: 160,
+            rows: 80,
+            ..Lidar::default()
+        };
+        for gap in [0.05, 0.3, 0.6, 0.9] {
+            let d = detector(Mode::Kinematic, true);
+            let scene = Scene::drift_with_bucket(gap);
+            let f = frame(&scene, &lidar);
+            let pred = prediction(&scene.boxes[0]);
+            let r = d.judge(&f.points, BucketPose::Predicted(&pred));
+            assert_ne!(r.state, State::Fault, "{:?}", r.fault);
+            let kept = lhd_pointcloud::range_filter(&f.points, d.config().max_range).unwrap();
+            let g = voxel_grid(&kept.points, d.config().voxel_leaf).unwrap();
+            let hull =
+                parry3d_f64::shape::ConvexPolyhedron::from_convex_hull(&pred.bucket_vertices)
+                    .unwrap();
+            let hd = crate::shadow::HullDistance::new(&hull);
+            let want = kept
+                .points
+                .iter()
+                .zip(&g.voxel_of_point)
+                .filter(|(_, v)| r.roles[**v as usize] == Role::Environment)
+                .map(|(p, _)| hd.distance(&Point3::new(p[0] as f64, p[1] as f64, p[2] as f64)))
+                .fold(f64::INFINITY, f64::min);
+            assert!(want.is_finite() && want > 0.0, "gap {gap}: {want}");
+            assert_eq!(r.model_clearance, want, "gap {gap}");
         }
     }
 
