@@ -84,6 +84,9 @@ struct ProgramConfig {
     status_channel: String,
     watchdog_period_s: f64,
     heartbeat_period_s: f64,
+    /// SCHED_FIFO priority of the detector's threads (0 = normal scheduling).
+    #[serde(default)]
+    realtime_priority: u8,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -142,6 +145,7 @@ fn load(cli: &Cli) -> Result<(FileConfig, MachineConfig)> {
             bail!("{name} must be > 0 seconds, got {v}");
         }
     }
+    lhd_app::realtime::validate(cfg.program.realtime_priority, "program.realtime_priority")?;
     Ok((cfg, machine))
 }
 
@@ -197,6 +201,14 @@ fn live(
     prog: &ProgramConfig,
     common: &CommonArgs,
 ) -> Result<()> {
+    // Before any thread is started (the signal handler's, LCM's): they inherit the policy.
+    lhd_app::realtime::apply(prog.realtime_priority, "program.realtime_priority")?;
+    if prog.realtime_priority > 0 {
+        tracing::info!(
+            "truck-detector: SCHED_FIFO priority {}",
+            prog.realtime_priority
+        );
+    }
     let shutdown = Shutdown::install()?;
     let url = common.resolve_lcm_url(Some(&prog.lcm_url));
     let lcm = lcm::Lcm::new(url.as_deref()).context("cannot create the LCM instance")?;

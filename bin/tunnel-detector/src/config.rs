@@ -27,6 +27,9 @@ pub struct Timing {
     pub angle_timeout_periods: f64,
     pub angle_history: usize,
     pub heartbeat_period: f64,
+    /// SCHED_FIFO priority of the detector's threads (0 = normal scheduling).
+    #[serde(default)]
+    pub realtime_priority: u8,
 }
 
 /// Optional outputs.
@@ -96,6 +99,8 @@ impl Config {
                 );
             }
         }
+        lhd_app::realtime::validate(t.realtime_priority, "timing.realtime_priority")
+            .with_context(|| path.display().to_string())?;
         if t.angle_history < 2 {
             bail!(
                 "{}: timing.angle_history must be at least 2",

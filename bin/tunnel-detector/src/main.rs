@@ -275,6 +275,14 @@ struct Inbox {
 }
 
 fn live(cfg: &Config, cli: &Cli, mut judge: Judge) -> Result<()> {
+    // Before any thread is started (the signal handler's, LCM's): they inherit the policy.
+    lhd_app::realtime::apply(cfg.timing.realtime_priority, "timing.realtime_priority")?;
+    if cfg.timing.realtime_priority > 0 {
+        tracing::info!(
+            "{PROGRAM}: SCHED_FIFO priority {}",
+            cfg.timing.realtime_priority
+        );
+    }
     let shutdown = lhd_app::shutdown::Shutdown::install()?;
     let url = config::large_buffer_url(cli.common.resolve_lcm_url(Some(&cfg.lcm_url)))?;
     let lcm = Lcm::new(Some(&url)).with_context(|| format!("creating LCM on {url}"))?;

@@ -6,7 +6,8 @@
 //! - [`shutdown`]: a flag raised by Ctrl-C / SIGTERM;
 //! - [`clock`]: microsecond wall-clock stamps as LCM messages carry them;
 //! - [`rate`]: a rate meter for loop and message rates;
-//! - [`heartbeat`]: the `heartbeat_t` every program publishes about once a second.
+//! - [`heartbeat`]: the `heartbeat_t` every program publishes about once a second;
+//! - [`realtime`]: real-time (SCHED_FIFO) scheduling for the detectors.
 //!
 //! This crate is part of the binaries' edge: it reads files and the environment, and uses
 //! `anyhow` for context chains. Pure libraries never depend on it.
@@ -17,6 +18,7 @@ pub mod clock;
 pub mod config;
 pub mod heartbeat;
 pub mod rate;
+pub mod realtime;
 pub mod shutdown;
 
 /// Sets up `tracing` output on stderr. `verbose` raises the level (0: info, 1: debug, 2+: trace);
