@@ -480,7 +480,7 @@ fn stages(c: &mut Criterion, raw: &[[f32; 3]]) {
     let pair = closest_pair_indexed(&bc, &index).unwrap();
     let seed = Some((pair.query_index, pair.target_index));
     let refined =
-        closest_original_pair(&g, &members, &f.points, &bucket, &tunnel, &index, seed).unwrap();
+        closest_original_pair(&g, members, &f.points, &bucket, &tunnel, &index, seed).unwrap();
     eprintln!(
         "stages: {} in range, {} voxels, clusters {:?}, voxel-level clearance {:.4} m, on original points {:.4} m ({} voxel pairs, {} point pairs)",
         f.points.len(),
@@ -504,7 +504,7 @@ fn stages(c: &mut Criterion, raw: &[[f32; 3]]) {
         b.iter(|| closest_pair_indexed(&bc, &NearestIndex::new(&tc)))
     });
     grp.bench_function("closest_original_pair", |b| {
-        b.iter(|| closest_original_pair(&g, &members, &f.points, &bucket, &tunnel, &index, seed))
+        b.iter(|| closest_original_pair(&g, members, &f.points, &bucket, &tunnel, &index, seed))
     });
     grp.finish();
 }
@@ -577,7 +577,7 @@ fn repeat(n: usize) {
             lap(4);
             let seed = Some((pair.query_index, pair.target_index));
             std::hint::black_box(closest_original_pair(
-                &g, &members, &f.points, &bucket, &tunnel, &index, seed,
+                &g, members, &f.points, &bucket, &tunnel, &index, seed,
             ));
             lap(5);
         }

@@ -645,7 +645,7 @@ impl TunnelDetector {
             // started from the voxel-level closest pair.
             if let Some(p) = lhd_pointcloud::refine::closest_original_pair(
                 &grid,
-                &members,
+                members,
                 &f.points,
                 &bucket_ids,
                 &env_ids,
@@ -667,7 +667,7 @@ impl TunnelDetector {
             let hull = parry3d_f64::shape::ConvexPolyhedron::from_convex_hull(&p.bucket_vertices);
             match hull
                 .as_ref()
-                .and_then(|h| self.model_distance(h, &members, &f.points, &env, &env_ids))
+                .and_then(|h| self.model_distance(h, members, &f.points, &env, &env_ids))
             {
                 Some((d, b, e)) => {
                     r.model_clearance = d;

@@ -69,7 +69,7 @@ fn main() {
         times[4].push(t.elapsed());
         let seed = Some((pair.query_index, pair.target_index));
         let t = Instant::now();
-        let r = closest_original_pair(&g, &members, &f.points, &bucket, &tunnel, &index, seed);
+        let r = closest_original_pair(&g, members, &f.points, &bucket, &tunnel, &index, seed);
         times[5].push(t.elapsed());
         std::hint::black_box(r);
     }

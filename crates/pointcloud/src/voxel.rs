@@ -3,7 +3,8 @@
 //! Voxel index `floor(p / leaf)` per axis, computed in `f64` and held as `i64` (PCL's `int32`
 //! index overflows for small leaves or far points; here that case is an error, never a silent
 //! pass-through). Output voxels are sorted by their index (x-major, then y, then z), so the output
-//! is a deterministic function of the input set and order.
+//! is a deterministic function of the input set and order. The grid also holds every voxel's
+//! input points ([`VoxelGrid::members`]), built with it.
 
 use crate::Point;
 use crate::keys::{self, CellsError, KeyMap};
@@ -52,6 +53,8 @@ pub struct VoxelGrid {
     pub counts: Vec<u32>,
     /// For every input point, the voxel (index into `centroids`) it fell into.
     pub voxel_of_point: Vec<u32>,
+    /// The input points of every voxel (the inverse of `voxel_of_point`), built with the grid.
+    members: VoxelMembers,
 }
 
 impl VoxelGrid {
@@ -66,19 +69,10 @@ impl VoxelGrid {
     }
 
     /// The input points of every voxel, as compressed rows: the points of voxel `v` are
-    /// `points[offsets[v]..offsets[v + 1]]` (indices into the input, ascending).
-    pub fn members(&self) -> VoxelMembers {
-        let mut offsets = vec![0u32; self.len() + 1];
-        for (v, c) in self.counts.iter().enumerate() {
-            offsets[v + 1] = offsets[v] + c;
-        }
-        let mut fill = offsets.clone();
-        let mut points = vec![0u32; self.voxel_of_point.len()];
-        for (i, &v) in self.voxel_of_point.iter().enumerate() {
-            points[fill[v as usize] as usize] = i as u32;
-            fill[v as usize] += 1;
-        }
-        VoxelMembers { offsets, points }
+    /// `points[offsets[v]..offsets[v + 1]]` (indices into the input, ascending). Built with the
+    /// grid (the fast path's counting sort of the points by voxel), so this costs nothing.
+    pub fn members(&self) -> &VoxelMembers {
+        &self.members
     }
 
     /// Heap bytes held by this result.
@@ -87,6 +81,8 @@ impl VoxelGrid {
             + self.indices.capacity() * 24
             + self.counts.capacity() * 4
             + self.voxel_of_point.capacity() * 4
+            + self.members.offsets.capacity() * 4
+            + self.members.points.capacity() * 4
     }
 }
 
@@ -99,7 +95,33 @@ pub struct VoxelMembers {
     pub points: Vec<u32>,
 }
 
+impl Default for VoxelMembers {
+    /// The members of an empty grid.
+    fn default() -> Self {
+        VoxelMembers {
+            offsets: vec![0],
+            points: Vec::new(),
+        }
+    }
+}
+
 impl VoxelMembers {
+    /// The members of the voxels `voxel_of_point` assigns, `counts` points each: a counting
+    /// sort of the point indices by voxel.
+    fn from_voxels(counts: &[u32], voxel_of_point: &[u32]) -> Self {
+        let mut offsets = vec![0u32; counts.len() + 1];
+        for (v, c) in counts.iter().enumerate() {
+            offsets[v + 1] = offsets[v] + c;
+        }
+        let mut fill = offsets.clone();
+        let mut points = vec![0u32; voxel_of_point.len()];
+        for (i, &v) in voxel_of_point.iter().enumerate() {
+            points[fill[v as usize] as usize] = i as u32;
+            fill[v as usize] += 1;
+        }
+        VoxelMembers { offsets, points }
+    }
+
     /// The input indices of voxel `v`.
     pub fn of(&self, v: usize) -> &[u32] {
         &self.points[self.offsets[v] as usize..self.offsets[v + 1] as usize]
@@ -190,6 +212,7 @@ fn voxel_grid_general(points: &[Point], leaf: f64) -> Result<VoxelGrid, VoxelErr
         indices: Vec::with_capacity(order.len()),
         counts: Vec::with_capacity(order.len()),
         voxel_of_point,
+        members: VoxelMembers::default(),
     };
     for &(_, id) in &order {
         let (s, n) = (sums[id as usize], counts[id as usize]);
@@ -202,6 +225,7 @@ fn voxel_grid_general(points: &[Point], leaf: f64) -> Result<VoxelGrid, VoxelErr
     for v in &mut grid.voxel_of_point {
         *v = rank[*v as usize];
     }
+    grid.members = VoxelMembers::from_voxels(&grid.counts, &grid.voxel_of_point);
     Ok(grid)
 }
 
@@ -269,6 +293,84 @@ mod tests {
             for (v, w) in want.iter().enumerate() {
                 assert_eq!(m.of(v), &w[..], "n {n} voxel {v}");
             }
+        }
+    }
+
+    /// The fast path gives exactly the general path's grid (centroids bit for bit, indices,
+    /// counts, `voxel_of_point`, members) on scan-like clouds with runs and returns to earlier
+    /// voxels, uniform clouds, clouds with many more voxels than the voxel cache has entries
+    /// (evictions), negative coordinates, and a simulated LiDAR frame at several leaves.
+    #[test]
+    fn fast_path_equals_general_path_bit_for_bit() {
+        let mut s = 11u64;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 11) as f64 / (1u64 << 53) as f64) as f32
+        };
+        let mut clouds: Vec<(Vec<Point>, f64)> = Vec::new();
+        for (n, spread) in [
+            (1usize, 1.0f32),
+            (7, 0.3),
+            (40, 5.0),
+            (300, 2.0),
+            (5000, 8.0),
+            (60_000, 20.0),
+        ] {
+            // Scan-like: runs of points in one voxel, and returns to earlier voxels.
+            let mut pts: Vec<Point> = Vec::new();
+            while pts.len() < n {
+                let p = if pts.len() > 10 && rnd() < 0.3 {
+                    pts[(rnd() * (pts.len() - 1) as f32) as usize]
+                } else {
+                    [
+                        (rnd() - 0.5) * spread,
+                        (rnd() - 0.5) * spread,
+                        (rnd() - 0.3) * spread * 0.2,
+                    ]
+                };
+                for _ in 0..(1 + (rnd() * 5.0) as usize).min(n - pts.len()) {
+                    pts.push([
+                        p[0] + rnd() * 0.02,
+                        p[1] - rnd() * 0.02,
+                        p[2] + rnd() * 0.01,
+                    ]);
+                }
+            }
+            clouds.push((pts.clone(), 0.1));
+            clouds.push((pts, 0.037));
+            // Uniform: nearly every point its own voxel.
+            let uni: Vec<Point> = (0..n)
+                .map(|_| {
+                    [
+                        (rnd() - 0.5) * spread,
+                        (rnd() - 0.5) * spread,
+                        (rnd() - 0.5) * spread,
+                    ]
+                })
+                .collect();
+            clouds.push((uni, 0.05));
+        }
+        let frame = crate::synthetic::Scene::drift_with_bucket(0.1)
+            .scan(&crate::synthetic::Lidar::default(), 3)
+            .points;
+        let frame = crate::range_filter(&frame, 8.5).unwrap().points;
+        for leaf in [0.1, 0.05, 0.3] {
+            clouds.push((frame.clone(), leaf));
+        }
+        let bits = |g: &VoxelGrid| -> Vec<[u32; 3]> {
+            g.centroids.iter().map(|c| c.map(f32::to_bits)).collect()
+        };
+        for (k, (pts, leaf)) in clouds.iter().enumerate() {
+            let fast = fast::voxel_grid(pts, *leaf)
+                .expect("the fast path takes these clouds")
+                .unwrap();
+            let general = voxel_grid_general(pts, *leaf).unwrap();
+            assert_eq!(bits(&fast), bits(&general), "cloud {k}: centroids");
+            assert_eq!(fast, general, "cloud {k}");
+            assert_eq!(fast.members(), general.members(), "cloud {k}: members");
+            assert_eq!(fast.members().offsets.len(), fast.len() + 1);
         }
     }
 

@@ -269,7 +269,7 @@ proptest! {
         } else {
             None
         };
-        let got = lhd_pointcloud::refine::closest_original_pair(&g, &members, &pts, &a, &b, &idx, seed);
+        let got = lhd_pointcloud::refine::closest_original_pair(&g, members, &pts, &a, &b, &idx, seed);
         let pa: Vec<Point> = oa.iter().map(|&i| pts[i]).collect();
         let pb: Vec<Point> = ob.iter().map(|&i| pts[i]).collect();
         match (got, reference::closest_pair(&pa, &pb)) {
@@ -304,7 +304,7 @@ fn closest_original_pair_on_a_lidar_frame_matches_brute_force() {
     let m = g.members();
     let p = lhd_pointcloud::refine::closest_original_pair(
         &g,
-        &m,
+        m,
         &f,
         &bucket,
         &tunnel,

@@ -13,19 +13,24 @@
 //! 21 bits per axis; anything else (non-finite points, far points with tiny leaves) leaves the
 //! fast path (`None`) for the general one, which reports the errors.
 //!
-//! Voxel ids: a two-level table. Blocks of 4 x 4 x 4 voxels are found through a hash map, looked
-//! up only when the block changes from the previous point's; a block is a dense array of 64 ids.
-//! LiDAR points arrive in scan order, so consecutive points hit the same block: the lookups stay
-//! in the L1 cache and their branches are predictable (a last-key cache over a hash of voxels
-//! mispredicts at every voxel change: runs of equal voxels average 2.4 points on the default
-//! frame). The memory of the blocks is bounded by `n / 4 + 64` blocks (a sparser cloud goes to
-//! the general path).
+//! Voxel ids: a direct-mapped cache of voxels (the packed key and its id, 8,192 entries at most,
+//! indexed by a multiplicative hash of the key) in front of a hash map of every voxel seen. LiDAR
+//! points arrive in scan order: a voxel's points come in short runs (2.1 points on average on
+//! the default frames) and again from the next scan lines, so the cache holds nearly every voxel
+//! still in use and the only unpredictable branch is the cache miss, taken about once per voxel
+//! (its first point, plus a few hundred evictions per frame). The map is consulted on a miss only.
+//! A cache entry is a hint that is checked against the full key, so the ids are those of the map
+//! whatever the cache holds. Memory: the map, the per-voxel sums, counts and keys (all bounded
+//! by the number of voxels) and the fixed cache.
 //!
 //! Sums are accumulated per voxel in input order in `f64`, exactly as the reference does, so the
-//! centroids are bit for bit the reference's. The voxels are then sorted by a radix sort of
-//! their keys, packed densely over the voxels' extent.
+//! centroids are bit for bit the reference's. Each point also records how many points of its
+//! voxel came before it. The voxels are then sorted by a radix sort of their keys, packed densely
+//! over the voxels' extent; one more pass over the points renumbers `voxel_of_point` and places
+//! every point at `offsets[voxel] + (points of its voxel before it)` in the members (the
+//! counting sort of the points by voxel, with no dependency from one point to the next).
 
-use super::{VoxelError, VoxelGrid};
+use super::{VoxelError, VoxelGrid, VoxelMembers};
 use crate::Point;
 use crate::keys::{KeyMap, floor_i64, radix_order};
 
@@ -37,6 +42,8 @@ const MASK: u64 = (1 << BITS) - 1;
 
 /// Points per chunk of the vectorised floor.
 const CHUNK: usize = 256;
+/// At most `2^CACHE_BITS` entries in the voxel cache.
+const CACHE_BITS: u32 = 13;
 /// `|q|` below this takes the single-precision floor.
 const Q_LIMIT: f32 = 4096.0;
 /// `q + MAGIC - MAGIC` is `q` rounded to the nearest integer for `|q| < 2^22`, and the low bits
@@ -99,70 +106,73 @@ pub(super) fn voxel_grid(points: &[Point], leaf: f64) -> Option<Result<VoxelGrid
     if points.is_empty() {
         return None;
     }
-    // Voxel ids by a two-level table: blocks of 4 x 4 x 4 voxels found through a hash map
-    // (looked up only when the block changes from the previous point's), each block a dense
-    // array of 64 voxel ids (0 = empty, else id + 1). Neighbouring points hit the same block, so
-    // the lookups stay in the L1 cache and their branches are predictable.
-    let mut blocks = KeyMap::with_capacity(points.len() / 64 + 64);
-    // Capacities for a LiDAR frame at the paper's leaf (about 10 points per voxel, 4 voxels per
-    // block): no reallocation and copy while the voxels arrive, only address space reserved.
-    let mut slots: Vec<u32> = Vec::with_capacity(points.len() / 32 * 64 + 64);
+    // The voxel cache: `2^bits` entries (fewer for small clouds), each a packed key (`u64::MAX`,
+    // never a key, when empty) and its id.
+    let bits = (usize::BITS - points.len().leading_zeros()).clamp(4, CACHE_BITS);
+    let mut cache_keys = vec![u64::MAX; 1 << bits];
+    let mut cache_ids = vec![0u32; 1 << bits];
+    let mut map = KeyMap::with_capacity(points.len() / 8 + 16);
+    // Capacities for a LiDAR frame at the paper's leaf (about 10 points per voxel): no
+    // reallocation and copy while the voxels arrive, only address space reserved.
     let mut sums: Vec<[f64; 3]> = Vec::with_capacity(points.len() / 4 + 16);
     let mut counts: Vec<u32> = Vec::with_capacity(points.len() / 4 + 16);
     let mut keys: Vec<u64> = Vec::with_capacity(points.len() / 4 + 16);
-    let mut voxel_of_point: Vec<u32> = Vec::with_capacity(points.len());
-    let mut cur_block = u64::MAX; // never a block key
-    let mut base = 0usize;
-    // More blocks than this (a sparse cloud) would cost more memory than the general path.
-    let max_blocks = points.len() / 4 + 64;
+    // Per point: its voxel (first-seen id, renumbered below) and how many points of that voxel
+    // came before it.
+    let mut voxel_of_point = vec![0u32; points.len()];
+    let mut before = vec![0u32; points.len()];
     let inv32 = (1.0 / leaf) as f32;
     let mut idx = [0i32; 3 * CHUNK];
-    for (chunk, pts) in points
+    for (((coords, pts), vop), bef) in points
         .as_flattened()
         .chunks(3 * CHUNK)
         .zip(points.chunks(CHUNK))
+        .zip(voxel_of_point.chunks_mut(CHUNK))
+        .zip(before.chunks_mut(CHUNK))
     {
         // Every coordinate's floor at once (a flat loop the compiler vectorises).
-        for (o, &x) in idx.iter_mut().zip(chunk) {
+        for (o, &x) in idx.iter_mut().zip(coords) {
             *o = floor32(x, inv32);
         }
-        for (p, c) in pts.iter().zip(idx.chunks_exact(3)) {
-            let mut i = [c[0] as i64, c[1] as i64, c[2] as i64];
-            if (c[0] | c[1] | c[2]) < 0 {
-                i = index_by_division(p, leaf)?;
-            }
-            let block = key_of([i[0] >> 2, i[1] >> 2, i[2] >> 2]);
-            if block != cur_block {
-                let (b, new) = blocks.get_or_insert(block);
+        for (((c, p), v_out), b_out) in idx
+            .chunks_exact(3)
+            .zip(pts)
+            .zip(vop.iter_mut())
+            .zip(bef.iter_mut())
+        {
+            let key = if (c[0] | c[1] | c[2]) < 0 {
+                key_of(index_by_division(p, leaf)?)
+            } else {
+                key_of([c[0] as i64, c[1] as i64, c[2] as i64])
+            };
+            let slot = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (64 - bits)) as usize;
+            let id = if cache_keys[slot] == key {
+                cache_ids[slot]
+            } else {
+                let (id, new) = map.get_or_insert(key);
                 if new {
-                    if b as usize >= max_blocks {
-                        return None;
-                    }
-                    slots.resize(slots.len() + 64, 0);
+                    sums.push([0.0; 3]);
+                    counts.push(0);
+                    keys.push(key);
                 }
-                base = b as usize * 64;
-                cur_block = block;
-            }
-            let slot =
-                base + ((i[0] as usize & 3) << 4 | (i[1] as usize & 3) << 2 | (i[2] as usize & 3));
-            let mut id = slots[slot];
-            if id == 0 {
-                sums.push([0.0; 3]);
-                counts.push(0);
-                keys.push(key_of(i));
-                id = sums.len() as u32;
-                slots[slot] = id;
-            }
-            let v = id as usize - 1;
+                cache_keys[slot] = key;
+                cache_ids[slot] = id;
+                id
+            };
+            let v = id as usize;
             let s = &mut sums[v];
             s[0] += p[0] as f64;
             s[1] += p[1] as f64;
             s[2] += p[2] as f64;
-            counts[v] += 1;
-            voxel_of_point.push(v as u32);
+            let n = &mut counts[v];
+            *b_out = *n;
+            *n += 1;
+            *v_out = id;
         }
     }
-    drop(slots);
+    drop(map);
+    drop(cache_keys);
+    drop(cache_ids);
 
     // Dense keys over the voxels' extent, for a short radix sort.
     let mut lo = [u64::MAX; 3];
@@ -185,14 +195,19 @@ pub(super) fn voxel_grid(points: &[Point], leaf: f64) -> Option<Result<VoxelGrid
         })
         .collect();
     let order = radix_order(&dense, bx + by + bz);
+    drop(dense);
     let mut rank = vec![0u32; order.len()];
+    let mut offsets = Vec::with_capacity(order.len() + 1);
+    offsets.push(0u32);
     let mut grid = VoxelGrid {
         leaf,
         centroids: Vec::with_capacity(order.len()),
         indices: Vec::with_capacity(order.len()),
         counts: Vec::with_capacity(order.len()),
         voxel_of_point,
+        members: VoxelMembers::default(),
     };
+    let mut end = 0u32;
     for (r, &id) in order.iter().enumerate() {
         let id = id as usize;
         rank[id] = r as u32;
@@ -202,10 +217,20 @@ pub(super) fn voxel_grid(points: &[Point], leaf: f64) -> Option<Result<VoxelGrid
             .push([(s[0] / nf) as f32, (s[1] / nf) as f32, (s[2] / nf) as f32]);
         grid.counts.push(n);
         grid.indices.push(index_of(keys[id]));
+        end += n;
+        offsets.push(end);
     }
-    for v in &mut grid.voxel_of_point {
-        *v = rank[*v as usize];
+    // Renumber, and put every point in its place among its voxel's members (input order).
+    let mut members = vec![0u32; points.len()];
+    for (i, (v, &b)) in grid.voxel_of_point.iter_mut().zip(&before).enumerate() {
+        let r = rank[*v as usize];
+        *v = r;
+        members[(offsets[r as usize] + b) as usize] = i as u32;
     }
+    grid.members = VoxelMembers {
+        offsets,
+        points: members,
+    };
     Some(Ok(grid))
 }
 
