@@ -141,10 +141,11 @@ impl Judge {
     fn frame(&mut self, cloud: &PointCloud) -> (CollisionStatus, TunnelResult) {
         let t0 = Instant::now();
         self.frames += 1;
-        let points = output::points_of(cloud);
+        // The wire's coordinate arrays go to the range filter as they are (no gathered copy).
+        let (x, y, z) = (&cloud.x, &cloud.y, &cloud.z);
         let mut tooth_tip = None;
         let result = match &self.machine {
-            None => self.detector.judge(&points, BucketPose::NotUsed),
+            None => self.detector.judge_xyz(x, y, z, BucketPose::NotUsed),
             Some(model) => {
                 let prediction = self
                     .angles
@@ -157,11 +158,12 @@ impl Judge {
                 match &prediction {
                     Ok(p) => {
                         tooth_tip = p.tooth_tip_base;
-                        self.detector.judge(&points, BucketPose::Predicted(p))
+                        self.detector.judge_xyz(x, y, z, BucketPose::Predicted(p))
                     }
-                    Err(reason) => self
-                        .detector
-                        .judge(&points, BucketPose::Unavailable(reason)),
+                    Err(reason) => {
+                        self.detector
+                            .judge_xyz(x, y, z, BucketPose::Unavailable(reason))
+                    }
                 }
             }
         };

@@ -6,19 +6,7 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use lhd_detection::tunnel::TunnelResult;
 use lhd_msgs::{CollisionStatus, PointCloud};
-use lhd_pointcloud::Point;
 use serde_json::json;
-
-/// The points of a cloud (the decoder guarantees x, y, z of `num_points` each).
-pub fn points_of(cloud: &PointCloud) -> Vec<Point> {
-    cloud
-        .x
-        .iter()
-        .zip(&cloud.y)
-        .zip(&cloud.z)
-        .map(|((&x, &y), &z)| [x, y, z])
-        .collect()
-}
 
 /// The labelled downsampled cloud of a result (`point_cloud_t` with label and role).
 pub fn labelled_cloud(src: &PointCloud, r: &TunnelResult) -> PointCloud {

@@ -506,6 +506,13 @@ fn us(t: Instant) -> u64 {
     t.elapsed().as_micros() as u64
 }
 
+/// A frame as given to the detector: points, or one array per coordinate (the wire layout).
+#[derive(Clone, Copy)]
+enum Input<'a> {
+    Points(&'a [Point]),
+    Xyz(&'a [f32], &'a [f32], &'a [f32]),
+}
+
 /// The detector: a validated configuration.
 #[derive(Debug, Clone)]
 pub struct TunnelDetector {
@@ -527,10 +534,24 @@ impl TunnelDetector {
     /// Judges one frame (points in the LiDAR frame). In kinematic mode `pose` must be
     /// [`BucketPose::Predicted`]; anything else is FAULT. Paper mode ignores `pose`.
     pub fn judge(&self, points: &[Point], pose: BucketPose<'_>) -> TunnelResult {
+        self.judge_input(Input::Points(points), pose)
+    }
+
+    /// [`TunnelDetector::judge`] on a frame as the wire carries it (`point_cloud_t`: one array
+    /// per coordinate), without first gathering the points: the range filter reads the arrays.
+    /// Arrays of different lengths are FAULT.
+    pub fn judge_xyz(&self, x: &[f32], y: &[f32], z: &[f32], pose: BucketPose<'_>) -> TunnelResult {
+        self.judge_input(Input::Xyz(x, y, z), pose)
+    }
+
+    fn judge_input(&self, input: Input<'_>, pose: BucketPose<'_>) -> TunnelResult {
         let t_all = Instant::now();
         let mut r = TunnelResult::fault(FaultReason::NoEnvironment);
-        r.counts.raw = points.len();
-        let outcome = self.run(points, pose, &mut r);
+        r.counts.raw = match input {
+            Input::Points(p) => p.len(),
+            Input::Xyz(x, _, _) => x.len(),
+        };
+        let outcome = self.run(input, pose, &mut r);
         r.times.total_us = us(t_all);
         match outcome {
             Ok(()) => {
@@ -548,14 +569,17 @@ impl TunnelDetector {
 
     fn run(
         &self,
-        points: &[Point],
+        input: Input<'_>,
         pose: BucketPose<'_>,
         r: &mut TunnelResult,
     ) -> Result<(), FaultReason> {
         let cfg = &self.cfg;
         let t = Instant::now();
-        let f =
-            range_filter(points, cfg.max_range).map_err(|e| FaultReason::Stage(e.to_string()))?;
+        let f = match input {
+            Input::Points(p) => range_filter(p, cfg.max_range),
+            Input::Xyz(x, y, z) => lhd_pointcloud::range_filter_xyz(x, y, z, cfg.max_range),
+        }
+        .map_err(|e| FaultReason::Stage(e.to_string()))?;
         r.times.filter_us = us(t);
         r.counts.non_finite = f.non_finite;
         r.counts.in_range = f.points.len();
@@ -1172,6 +1196,37 @@ mod tests {
                 "gap {gap}: {} vs {want}",
                 r.observed_clearance
             );
+        }
+    }
+
+    #[test]
+    fn judging_the_wire_arrays_is_judging_the_points() {
+        let scene = Scene::drift_with_bucket(0.2);
+        let f = frame(&scene, &Lidar::default());
+        let (x, y, z): (Vec<f32>, Vec<f32>, Vec<f32>) = (
+            f.points.iter().map(|p| p[0]).collect(),
+            f.points.iter().map(|p| p[1]).collect(),
+            f.points.iter().map(|p| p[2]).collect(),
+        );
+        let pred = prediction(&scene.boxes[0]);
+        for (mode, pose) in [
+            (Mode::Paper, BucketPose::NotUsed),
+            (Mode::Kinematic, BucketPose::Predicted(&pred)),
+        ] {
+            let d = detector(mode, true);
+            let mut a = d.judge(&f.points, pose);
+            let mut b = d.judge_xyz(&x, &y, &z, pose);
+            assert_ne!(a.state, State::Fault, "{:?}", a.fault);
+            (a.times, b.times) = (StageTimes::default(), StageTimes::default());
+            // (Debug text: a NaN clearance, as paper mode's model clearance, equals itself.)
+            assert!(
+                format!("{a:?}") == format!("{b:?}"),
+                "{mode:?}: results differ"
+            );
+            // Arrays of different lengths are FAULT, never a guess.
+            let r = d.judge_xyz(&x, &y[1..], &z, pose);
+            assert_eq!(r.state, State::Fault);
+            assert!(r.fault.unwrap().to_string().contains("differ in length"));
         }
     }
 
