@@ -20,7 +20,11 @@
 //! point's nearest core neighbour, from the kept slots, searching again only for points with
 //! more forward neighbours. The slots are a fixed 32 bytes per point: no neighbour list that
 //! grows with density is ever stored (Open3D's DBSCAN stores all of them and runs out of memory
-//! on dense clouds). Distances are `dist2`'s on coordinates converted to `f64` once.
+//! on dense clouds). Distances are `dist2`'s on coordinates converted to `f64` once. Union-find
+//! hangs the larger root under the smaller, so in ascending order one step from each point
+//! reaches its root at the end. Branches whose outcome follows the data (the sweeps' steps, new
+//! cells, union-find's common cases, a point's root) are arithmetic: on the detector's frames a
+//! mispredicted branch cost more than the few instructions it saves.
 
 use serde::Deserialize;
 
@@ -200,8 +204,17 @@ impl Pass2<'_> {
     ) {
         if self.core[i] {
             if self.core[j] {
-                if parent[j] == *ri {
-                    return; // already joined (the common case): skip the walk
+                // Only roots gain children and every root is the least index of its set, so
+                // nothing hangs under j > i yet: when j is its own parent it is alone and
+                // joins i's root directly; when it hangs off i's root, directly or one step
+                // below, it is joined already (then hung directly off the root). The common
+                // cases as one test: a minimum of differences is 0 when one of them is (three
+                // separate branches were each unpredictable).
+                let pj = parent[j];
+                let ppj = parent[pj as usize];
+                if (pj ^ *ri).min(pj ^ j as u32).min(ppj ^ *ri) == 0 {
+                    parent[j] = *ri;
+                    return;
                 }
                 let rj = find(parent, j as u32);
                 if rj != *ri {
@@ -209,6 +222,7 @@ impl Pass2<'_> {
                     parent[(*ri).max(rj) as usize] = lo;
                     *ri = lo;
                 }
+                parent[j] = *ri; // j's root now: its later checks take the fast path
             } else {
                 let d = d2(&self.sp[i], &self.sp[j]);
                 offer(&mut best[j], d, self.order[i], i as u32);
@@ -257,7 +271,7 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
     // after the rounding of p / cell (relative margin 1e-7, far above the rounding of the
     // quotients).
     let cell = eps * (1.0 + 1e-7);
-    let (rel, extent) = cell_coords(points, cell).map_err(|e| match e {
+    let (cells, lo, extent) = cell_coords(points, cell).map_err(|e| match e {
         CellsError::NotRepresentable { index } => DbscanError::NotRepresentable {
             index,
             point: points[index],
@@ -272,48 +286,39 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
     let bits = |e: i64| 64 - ((e + 1) as u64).leading_zeros(); // holds 0..=e+1
     let (by, bz) = (bits(extent[1]), bits(extent[2]));
     let total_bits = bits(extent[0]) + by + bz;
-    let key_of = |c: [u32; 3]| -> u64 {
-        ((c[0] as u64 + 1) << (by + bz)) | ((c[1] as u64 + 1) << bz) | (c[2] as u64 + 1)
+    let key_of = |c: &[i32; 3]| -> u64 {
+        let r = |k: usize| (c[k].wrapping_sub(lo[k]) as u32 as u64) + 1;
+        (r(0) << (by + bz)) | (r(1) << bz) | r(2)
     };
     let delta = |dx: i64, dy: i64, dz: i64| -> u64 { ((dx << (by + bz)) + (dy << bz) + dz) as u64 };
-    // Points sorted by cell (within a cell, by input index), and the key of each sorted point:
-    // one radix sort of `key << idx_bits | i` when it fits a u64, else the general radix sort.
+    // Points sorted by cell (within a cell, by input index): one radix sort of
+    // `key << idx_bits | i` when it fits a u64, else the general radix sort. Then, in one pass
+    // over the sorted points, the input index of each, its coordinates in f64 (the distances are
+    // then `dist2`'s, bit for bit) and the first point and key of every cell.
     let idx_bits = 64 - (n as u64).leading_zeros();
-    let (order, sorted_keys): (Vec<u32>, Vec<u64>) = if total_bits + idx_bits <= 64 {
-        let mut packed: Vec<u64> = rel
+    let (order, mut start, mut cell_key) = if total_bits + idx_bits <= 64 {
+        let mut packed: Vec<u64> = cells
             .iter()
-            .enumerate()
-            .map(|(i, &c)| (key_of(c) << idx_bits) | i as u64)
+            .zip(0u64..)
+            .map(|(c, i)| (key_of(c) << idx_bits) | i)
             .collect();
+        drop(cells);
         keys::radix_sort_bits(&mut packed, idx_bits, idx_bits + total_bits);
+        let (start, cell_key) = cell_starts(packed.iter().map(|&k| k >> idx_bits), n);
         let mask = (1u64 << idx_bits) - 1;
-        packed
-            .iter()
-            .map(|&k| ((k & mask) as u32, k >> idx_bits))
-            .unzip()
+        let order: Vec<u32> = packed.iter().map(|&k| (k & mask) as u32).collect();
+        (order, start, cell_key)
     } else {
-        let keys_in: Vec<u64> = rel.iter().map(|&c| key_of(c)).collect();
+        let keys_in: Vec<u64> = cells.iter().map(key_of).collect();
+        drop(cells);
         let order = keys::radix_order(&keys_in, total_bits);
-        let sorted = order.iter().map(|&i| keys_in[i as usize]).collect();
-        (order, sorted)
+        let (start, cell_key) = cell_starts(order.iter().map(|&i| keys_in[i as usize]), n);
+        (order, start, cell_key)
     };
-    drop(rel);
-    // Coordinates in f64 once (the distances are then `dist2`'s, bit for bit).
     let sp: Vec<[f64; 3]> = order
         .iter()
         .map(|&i| points[i as usize].map(|x| x as f64))
         .collect();
-    let mut start: Vec<u32> = Vec::with_capacity(n + 2);
-    let mut cell_key: Vec<u64> = Vec::with_capacity(n + 1);
-    let mut last = u64::MAX; // never a key: keys are padded by one cell
-    for (s, &k) in sorted_keys.iter().enumerate() {
-        if k != last {
-            start.push(s as u32);
-            cell_key.push(k);
-            last = k;
-        }
-    }
-    drop(sorted_keys);
     let ncells = cell_key.len();
     start.push(n as u32);
     cell_key.push(u64::MAX); // sentinel: stops the sweeps below
@@ -341,41 +346,52 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
     let mut count = vec![1u32; n];
     let mut nb = vec![0u32; n * (K + 1)];
     let mut nfwd = vec![0u8; n];
-    let mut overflow: Vec<(u32, [(u32, u32); 4])> = Vec::new();
+    let mut overflow: Vec<Spilled> = Vec::new();
     let mut ptr = [(0usize, 0usize); 4];
     for c in 0..ncells {
         let key = cell_key[c];
-        let mut cols = [(0u32, 0u32); 4];
+        // The forward ranges of the cell: `i + 1 .. end0` for point i (its own cell's rest and
+        // the next cell of its column), then the four column windows.
+        let (a0, a1) = (start[c] as usize, start[c + 1] as usize);
+        let end0 = own_end(c) as u32;
+        let mut rest = [(0u32, 0u32); 4];
         for (o, &(lo_d, hi_d)) in cols_d.iter().enumerate() {
             let (mut p, mut e) = ptr[o];
             let lo = key.wrapping_add(lo_d);
             let hi = key.wrapping_add(hi_d);
+            // Pointers move about one cell per cell on average: two conditional steps
+            // without a branch (a mispredicted loop exit cost more), then the rare rest.
+            p += (cell_key[p] < lo) as usize;
+            p += (cell_key[p] < lo) as usize;
             while cell_key[p] < lo {
                 p += 1;
             }
             e = e.max(p);
+            e += (cell_key[e] <= hi) as usize;
+            e += (cell_key[e] <= hi) as usize;
             while cell_key[e] <= hi {
                 e += 1;
             }
             ptr[o] = (p, e);
-            cols[o] = (start[p], start[e]);
+            rest[o] = (start[p], start[e]);
         }
-        let (a0, own) = (start[c] as usize, own_end(c));
         let mut spill = false;
-        for i in a0..start[c + 1] as usize {
+        for i in a0..a1 {
             let pi = sp[i];
             let mut acc = 0u32;
             let slots = &mut nb[i * (K + 1)..(i + 1) * (K + 1)];
             let mut scan = |a: usize, b: usize, acc: &mut u32| {
                 for ((q, k), j) in sp[a..b].iter().zip(&mut count[a..b]).zip(a as u32..) {
                     let w = (d2(&pi, q) <= eps2) as u32;
-                    slots[(*acc as usize).min(K)] = j;
+                    // Slot `acc` (the next free one, or the sink K while acc = K); beyond K
+                    // the slots wrap, but then the point spills and they are not read.
+                    slots[*acc as usize & K] = j;
                     *acc += w;
                     *k += w;
                 }
             };
-            scan(i + 1, own, &mut acc);
-            for &(a, b) in &cols {
+            scan(i + 1, end0 as usize, &mut acc);
+            for &(a, b) in &rest {
                 scan(a as usize, b as usize, &mut acc);
             }
             count[i] += acc;
@@ -383,7 +399,7 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
             spill |= acc as usize > K;
         }
         if spill {
-            overflow.push((c as u32, cols));
+            overflow.push((a1 as u32, end0, rest));
         }
     }
     let min_pts = params.min_pts.min(u32::MAX as usize) as u32;
@@ -393,94 +409,147 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
     // Pass 2, over the same pairs: core points within eps are joined (union-find), and a border
     // point keeps its nearest core neighbour (ties: the lower input index), as (squared
     // distance, input index, sorted index).
-    let mut parent: Vec<u32> = (0..n as u32).collect();
+    let mut parent: Vec<u32> = Vec::with_capacity(n + 1);
+    parent.extend(0..n as u32);
     let mut best: Vec<(f64, u32, u32)> = vec![(f64::INFINITY, u32::MAX, u32::MAX); n];
     let st = Pass2 {
         core: &core,
         sp: &sp,
         order: &order,
     };
-    let mut spilled = overflow.iter().peekable();
-    for c in 0..ncells {
-        let cols = match spilled.peek() {
-            Some(&&(oc, cols)) if oc as usize == c => {
-                spilled.next();
-                Some(cols)
-            }
-            _ => None,
+    // Points in sorted order; a spilled point's cell is the first kept cell ending after it.
+    let mut spilled = 0usize;
+    for i in 0..n {
+        let k = nfwd[i] as usize;
+        if k == 0 {
+            continue;
+        }
+        // i's root, kept current as it joins others (most neighbours are already in its set).
+        let mut ri = if core[i] {
+            find(&mut parent, i as u32)
+        } else {
+            0
         };
-        for i in start[c] as usize..start[c + 1] as usize {
-            // i's root, kept current as it joins others (most neighbours are already in its set).
-            let mut ri = if core[i] {
-                find(&mut parent, i as u32)
-            } else {
-                0
-            };
-            let k = nfwd[i] as usize;
-            if k <= K {
-                for &j in &nb[i * (K + 1)..i * (K + 1) + k] {
-                    st.link(i, j as usize, &mut ri, &mut parent, &mut best);
-                }
-                continue;
+        if k <= K {
+            for &j in &nb[i * (K + 1)..i * (K + 1) + k] {
+                st.link(i, j as usize, &mut ri, &mut parent, &mut best);
             }
-            let cols = cols.expect("the slices of a cell with a spilled point are kept");
-            let pi = sp[i];
-            let own = (i as u32 + 1, own_end(c) as u32);
-            for &(a, b) in std::iter::once(&own).chain(&cols) {
-                // The neighbours within eps as a bit mask (branch-free), then only those.
-                let mut base = a as usize;
-                while base < b as usize {
-                    let end = (b as usize).min(base + 64);
-                    let mut mask = 0u64;
-                    for (t, q) in sp[base..end].iter().enumerate() {
-                        mask |= ((d2(&pi, q) <= eps2) as u64) << t;
-                    }
-                    while mask != 0 {
-                        let j = base + mask.trailing_zeros() as usize;
-                        mask &= mask - 1;
-                        st.link(i, j, &mut ri, &mut parent, &mut best);
-                    }
-                    base = end;
+            continue;
+        }
+        while overflow[spilled].0 as usize <= i {
+            spilled += 1;
+        }
+        let (_, end0, cols) = overflow[spilled];
+        let pi = sp[i];
+        let own = (i as u32 + 1, end0);
+        for &(a, b) in std::iter::once(&own).chain(&cols) {
+            // The neighbours within eps as a bit mask (branch-free), then only those.
+            let mut base = a as usize;
+            while base < b as usize {
+                let end = (b as usize).min(base + 64);
+                let mut mask = 0u64;
+                for (t, q) in sp[base..end].iter().enumerate() {
+                    mask |= ((d2(&pi, q) <= eps2) as u64) << t;
                 }
+                while mask != 0 {
+                    let j = base + mask.trailing_zeros() as usize;
+                    mask &= mask - 1;
+                    st.link(i, j, &mut ri, &mut parent, &mut best);
+                }
+                base = end;
             }
         }
     }
-    let mut raw = vec![-1i64; n];
+    drop(nb);
+    // Every parent is at most its child (joins hang the larger root under the smaller, path
+    // halving only shortens), so in ascending order one step reaches the root: the parent's
+    // own parent is already its root.
+    for s in 0..n {
+        parent[s] = parent[parent[s] as usize];
+    }
+    // The cluster of every sorted point as its root (a core point's own, a border point's
+    // nearest core neighbour's), `n` for noise (a sentinel root), without a branch.
+    parent.push(n as u32);
+    let root_of = |s: usize| -> usize {
+        let via = if core[s] { s as u32 } else { best[s].2 };
+        parent[(via as usize).min(n)] as usize
+    };
+    // Per root: size and lowest input index; clusters ranked by size, ties by lowest index
+    // (the order of `Clustering::from_raw`).
+    let mut size_first: Vec<(u32, u32)> = vec![(0, u32::MAX); n + 1];
+    for s in 0..n {
+        let e = &mut size_first[root_of(s)];
+        e.0 += 1;
+        e.1 = e.1.min(order[s]);
+    }
+    let mut ranked: Vec<(std::cmp::Reverse<u32>, u32, u32)> = (0..n)
+        .filter(|&s| core[s] && parent[s] as usize == s)
+        .map(|s| {
+            (
+                std::cmp::Reverse(size_first[s].0),
+                size_first[s].1,
+                s as u32,
+            )
+        })
+        .collect();
+    ranked.sort_unstable();
+    for (k, &(_, _, r)) in ranked.iter().enumerate() {
+        size_first[r as usize].0 = k as u32;
+    }
+    size_first[n].0 = NOISE as u32;
+    let mut labels = vec![NOISE; n];
     let mut core_orig = vec![false; n];
     for s in 0..n {
-        let root = if core[s] {
-            Some(s as u32)
-        } else if best[s].2 != u32::MAX {
-            Some(best[s].2)
-        } else {
-            None
-        };
         let i = order[s] as usize;
-        if let Some(j) = root {
-            raw[i] = find(&mut parent, j) as i64;
-        }
+        labels[i] = size_first[root_of(s)].0 as i32;
         core_orig[i] = core[s];
     }
     // Peak working set, counted generously (everything as if alive at once).
     let work_bytes = n * 12 // cell coordinates
         + n * 8 // packed sort keys
-        + n * 8 // sorted keys
+        + n * 8 // radix sort buffer
         + order.capacity() * 4
         + sp.capacity() * 24
         + start.capacity() * 4
         + cell_key.capacity() * 8
-        + overflow.capacity() * 36
+        + overflow.capacity() * 40
         + n * 4 // counts
-        + nb.capacity() * 4
+        + n * (K + 1) * 4 // neighbour slots
         + nfwd.capacity()
         + parent.capacity() * 4
         + core.capacity()
         + best.capacity() * 16
-        + raw.capacity() * 8
+        + size_first.capacity() * 8
+        + ranked.capacity() * 12
+        + labels.capacity() * 4
         + core_orig.capacity();
-    let mut out = Clustering::from_raw(&raw, core_orig);
-    out.work_bytes = work_bytes;
+    let out = Clustering {
+        labels,
+        sizes: ranked.iter().map(|e| e.0.0 as usize).collect(),
+        core: core_orig,
+        work_bytes,
+    };
     Ok(out)
+}
+
+/// The first sorted point and the key of every cell, from the keys of the sorted points
+/// (branch-free: a new cell at every other point or so is not predictable).
+#[inline]
+fn cell_starts(keys: impl Iterator<Item = u64>, n: usize) -> (Vec<u32>, Vec<u64>) {
+    let mut start = vec![0u32; n + 2];
+    let mut cell_key = vec![0u64; n + 1];
+    let mut m = 0usize;
+    let mut last = u64::MAX; // never a key: keys are padded by one cell
+    for (s, k) in keys.enumerate() {
+        let new = (k != last) as usize;
+        start[m] = s as u32;
+        cell_key[m] = k;
+        m += new;
+        last = k;
+    }
+    start.truncate(m);
+    cell_key.truncate(m);
+    (start, cell_key)
 }
 
 /// Forward neighbours kept per point between the passes.
@@ -502,12 +571,20 @@ fn offer(best: &mut (f64, u32, u32), d: f64, j: u32, s: u32) {
     }
 }
 
-/// Cell coordinates of every point relative to the minimum cell, and the extent per axis.
+/// A cell with a point of more than `K` forward neighbours: the end of its points, the end of
+/// its own forward range, its four column windows (sorted indices).
+type Spilled = (u32, u32, [(u32, u32); 4]);
+
+/// Cell of every point, minimum cell, extent per axis.
+type CellCoords = (Vec<[i32; 3]>, [i32; 3], [i64; 3]);
+
+/// Cell coordinates of every point, the minimum cell and the extent per axis (the coordinates
+/// minus the minimum are below `2^21`).
 /// Fast path: quotients by multiplication, floored through the `1.5 * 2^52` addition, for
 /// clouds whose quotients are all below `2^20` (no exact floor is needed here, only a
 /// consistent one: the cell's margin covers the rounding). Otherwise the general
-/// [`keys::cells`], which reports the errors.
-fn cell_coords(points: &[Point], cell: f64) -> Result<(Vec<[u32; 3]>, [i64; 3]), CellsError> {
+/// [`keys::cells`], which reports the errors (its cells come back relative, minimum 0).
+fn cell_coords(points: &[Point], cell: f64) -> Result<CellCoords, CellsError> {
     const LIMIT: f64 = (1u64 << 20) as f64;
     const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52
     let inv = 1.0 / cell;
@@ -531,14 +608,12 @@ fn cell_coords(points: &[Point], cell: f64) -> Result<(Vec<[u32; 3]>, [i64; 3]),
     }
     if !ok {
         let g = keys::cells(points, cell)?;
-        let rel = (0..points.len()).map(|i| g.rel(i)).collect();
-        return Ok((rel, g.extent));
+        let rel = (0..points.len())
+            .map(|i| g.rel(i).map(|x| x as i32))
+            .collect();
+        return Ok((rel, [0; 3], g.extent));
     }
-    let rel = abs
-        .iter()
-        .map(|c| crate::nearest::each3(|k| (c[k] - lo[k]) as u32))
-        .collect();
-    Ok((rel, [0, 1, 2].map(|k| (hi[k] - lo[k]) as i64 + 1)))
+    Ok((abs, lo, [0, 1, 2].map(|k| (hi[k] - lo[k]) as i64 + 1)))
 }
 
 #[cfg(test)]
