@@ -299,7 +299,9 @@ mod tests {
     /// The fast path gives exactly the general path's grid (centroids bit for bit, indices,
     /// counts, `voxel_of_point`, members) on scan-like clouds with runs and returns to earlier
     /// voxels, uniform clouds, clouds with many more voxels than the voxel cache has entries
-    /// (evictions), negative coordinates, and a simulated LiDAR frame at several leaves.
+    /// (evictions), negative coordinates, and a simulated LiDAR frame at several leaves. The
+    /// fast path takes the frames and small clouds, not the sparse ones (more blocks than its
+    /// bound), which the general path then takes.
     #[test]
     fn fast_path_equals_general_path_bit_for_bit() {
         let mut s = 11u64;
@@ -309,7 +311,8 @@ mod tests {
                 .wrapping_add(1442695040888963407);
             ((s >> 11) as f64 / (1u64 << 53) as f64) as f32
         };
-        let mut clouds: Vec<(Vec<Point>, f64)> = Vec::new();
+        // (cloud, leaf, whether the fast path must take it)
+        let mut clouds: Vec<(Vec<Point>, f64, bool)> = Vec::new();
         for (n, spread) in [
             (1usize, 1.0f32),
             (7, 0.3),
@@ -338,8 +341,8 @@ mod tests {
                     ]);
                 }
             }
-            clouds.push((pts.clone(), 0.1));
-            clouds.push((pts, 0.037));
+            clouds.push((pts.clone(), 0.1, n <= 40));
+            clouds.push((pts, 0.037, n <= 40));
             // Uniform: nearly every point its own voxel.
             let uni: Vec<Point> = (0..n)
                 .map(|_| {
@@ -350,28 +353,38 @@ mod tests {
                     ]
                 })
                 .collect();
-            clouds.push((uni, 0.05));
+            clouds.push((uni, 0.05, n <= 40));
         }
         let frame = crate::synthetic::Scene::drift_with_bucket(0.1)
             .scan(&crate::synthetic::Lidar::default(), 3)
             .points;
         let frame = crate::range_filter(&frame, 8.5).unwrap().points;
         for leaf in [0.1, 0.05, 0.3] {
-            clouds.push((frame.clone(), leaf));
+            clouds.push((frame.clone(), leaf, true));
         }
         let bits = |g: &VoxelGrid| -> Vec<[u32; 3]> {
             g.centroids.iter().map(|c| c.map(f32::to_bits)).collect()
         };
-        for (k, (pts, leaf)) in clouds.iter().enumerate() {
-            let fast = fast::voxel_grid(pts, *leaf)
-                .expect("the fast path takes these clouds")
-                .unwrap();
+        let (mut taken, mut most_voxels) = (0, 0);
+        for (k, (pts, leaf, must)) in clouds.iter().enumerate() {
+            let Some(fast) = fast::voxel_grid(pts, *leaf) else {
+                assert!(!must, "cloud {k}: the fast path must take it");
+                continue;
+            };
+            let fast = fast.unwrap();
+            taken += 1;
+            most_voxels = most_voxels.max(fast.len());
             let general = voxel_grid_general(pts, *leaf).unwrap();
             assert_eq!(bits(&fast), bits(&general), "cloud {k}: centroids");
             assert_eq!(fast, general, "cloud {k}");
             assert_eq!(fast.members(), general.members(), "cloud {k}: members");
             assert_eq!(fast.members().offsets.len(), fast.len() + 1);
         }
+        assert!(taken >= 10, "{taken} clouds on the fast path");
+        assert!(
+            most_voxels > 4 * 4096,
+            "{most_voxels} voxels: no evictions tested"
+        );
     }
 
     #[test]

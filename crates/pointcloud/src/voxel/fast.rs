@@ -13,15 +13,16 @@
 //! 21 bits per axis; anything else (non-finite points, far points with tiny leaves) leaves the
 //! fast path (`None`) for the general one, which reports the errors.
 //!
-//! Voxel ids: a direct-mapped cache of voxels (the packed key and its id, 8,192 entries at most,
-//! indexed by a multiplicative hash of the key) in front of a hash map of every voxel seen. LiDAR
-//! points arrive in scan order: a voxel's points come in short runs (2.1 points on average on
-//! the default frames) and again from the next scan lines, so the cache holds nearly every voxel
-//! still in use and the only unpredictable branch is the cache miss, taken about once per voxel
-//! (its first point, plus a few hundred evictions per frame). The map is consulted on a miss only.
-//! A cache entry is a hint that is checked against the full key, so the ids are those of the map
-//! whatever the cache holds. Memory: the map, the per-voxel sums, counts and keys (all bounded
-//! by the number of voxels) and the fixed cache.
+//! Voxel ids: a direct-mapped cache of voxels (the packed key and its id, 4,096 entries indexed
+//! by a multiplicative hash of the key) in front of a two-level table. LiDAR points arrive in scan
+//! order: a voxel's points come in short runs (2.1 points on average on the default frames) and
+//! again from the next scan lines, so the cache holds nearly every voxel still in use and the
+//! only unpredictable branch is the cache miss, taken about once per voxel (its first point, plus
+//! some evictions). A cache entry is a hint checked against the full key, so the ids are those of
+//! the table whatever the cache holds. The table, consulted on a miss only: blocks of 4 x 4 x 4
+//! voxels found through a hash map, each block a dense array of 64 ids (new voxels arrive next to
+//! recent ones, so their block is in the cache). The memory of the blocks is bounded by
+//! `n / 4 + 64` blocks (a sparser cloud goes to the general path); the cache is fixed (48 KB).
 //!
 //! Sums are accumulated per voxel in input order in `f64`, exactly as the reference does, so the
 //! centroids are bit for bit the reference's. Each point also records how many points of its
@@ -42,8 +43,11 @@ const MASK: u64 = (1 << BITS) - 1;
 
 /// Points per chunk of the vectorised floor.
 const CHUNK: usize = 256;
-/// At most `2^CACHE_BITS` entries in the voxel cache.
-const CACHE_BITS: u32 = 13;
+/// `2^CACHE_BITS` entries in the voxel cache.
+const CACHE_BITS: u32 = 12;
+const CACHE: usize = 1 << CACHE_BITS;
+/// `key >> 2` masked: the key of a voxel's 4 x 4 x 4 block (each axis without its 2 low bits).
+const BLOCK_MASK: u64 = !((3 << (2 * BITS - 2)) | (3 << (BITS - 2)));
 /// `|q|` below this takes the single-precision floor.
 const Q_LIMIT: f32 = 4096.0;
 /// `q + MAGIC - MAGIC` is `q` rounded to the nearest integer for `|q| < 2^22`, and the low bits
@@ -106,16 +110,18 @@ pub(super) fn voxel_grid(points: &[Point], leaf: f64) -> Option<Result<VoxelGrid
     if points.is_empty() {
         return None;
     }
-    // The voxel cache: `2^bits` entries (fewer for small clouds), each a packed key (`u64::MAX`,
-    // never a key, when empty) and its id.
-    let bits = (usize::BITS - points.len().leading_zeros()).clamp(4, CACHE_BITS);
-    let mut cache_keys = vec![u64::MAX; 1 << bits];
-    let mut cache_ids = vec![0u32; 1 << bits];
-    let mut map = KeyMap::with_capacity(points.len() / 8 + 16);
+    // The voxel cache: packed keys (`u64::MAX`, never a key, when empty) and their ids.
+    let mut cache_keys = Box::new([u64::MAX; CACHE]);
+    let mut cache_ids = Box::new([0u32; CACHE]);
+    // The table: blocks found through a hash map, each 64 ids (0 = empty, else id + 1).
+    let mut blocks = KeyMap::with_capacity(points.len() / 64 + 64);
+    let mut slots: Vec<u32> = Vec::with_capacity(points.len() / 32 * 64 + 64);
+    // More blocks than this (a sparse cloud) would cost more memory than the general path.
+    let max_blocks = points.len() / 4 + 64;
     // Capacities for a LiDAR frame at the paper's leaf (about 10 points per voxel): no
     // reallocation and copy while the voxels arrive, only address space reserved.
-    let mut sums: Vec<[f64; 3]> = Vec::with_capacity(points.len() / 4 + 16);
-    let mut counts: Vec<u32> = Vec::with_capacity(points.len() / 4 + 16);
+    // Per voxel: the sums of its points' coordinates and their count.
+    let mut acc: Vec<([f64; 3], u32)> = Vec::with_capacity(points.len() / 4 + 16);
     let mut keys: Vec<u64> = Vec::with_capacity(points.len() / 4 + 16);
     // Per point: its voxel (first-seen id, renumbered below) and how many points of that voxel
     // came before it.
@@ -145,34 +151,40 @@ pub(super) fn voxel_grid(points: &[Point], leaf: f64) -> Option<Result<VoxelGrid
             } else {
                 key_of([c[0] as i64, c[1] as i64, c[2] as i64])
             };
-            let slot = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (64 - bits)) as usize;
+            let slot = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (64 - CACHE_BITS)) as usize;
             let id = if cache_keys[slot] == key {
                 cache_ids[slot]
             } else {
-                let (id, new) = map.get_or_insert(key);
+                let (b, new) = blocks.get_or_insert((key >> 2) & BLOCK_MASK);
                 if new {
-                    sums.push([0.0; 3]);
-                    counts.push(0);
-                    keys.push(key);
+                    if b as usize >= max_blocks {
+                        return None;
+                    }
+                    slots.resize(slots.len() + 64, 0);
                 }
+                // The voxel within its block: 2 low bits of x, y, z.
+                let in_block = (key >> (2 * BITS - 4)) & 0x30 | (key >> (BITS - 2)) & 0xc | key & 3;
+                let s = b as usize * 64 + in_block as usize;
+                if slots[s] == 0 {
+                    acc.push(([0.0; 3], 0));
+                    keys.push(key);
+                    slots[s] = acc.len() as u32;
+                }
+                let id = slots[s] - 1;
                 cache_keys[slot] = key;
                 cache_ids[slot] = id;
                 id
             };
-            let v = id as usize;
-            let s = &mut sums[v];
+            let (s, n) = &mut acc[id as usize];
             s[0] += p[0] as f64;
             s[1] += p[1] as f64;
             s[2] += p[2] as f64;
-            let n = &mut counts[v];
             *b_out = *n;
             *n += 1;
             *v_out = id;
         }
     }
-    drop(map);
-    drop(cache_keys);
-    drop(cache_ids);
+    drop((cache_keys, cache_ids, blocks, slots));
 
     // Dense keys over the voxels' extent, for a short radix sort.
     let mut lo = [u64::MAX; 3];
@@ -196,7 +208,8 @@ pub(super) fn voxel_grid(points: &[Point], leaf: f64) -> Option<Result<VoxelGrid
         .collect();
     let order = radix_order(&dense, bx + by + bz);
     drop(dense);
-    let mut rank = vec![0u32; order.len()];
+    // Per first-seen id: its rank (the final voxel number) and where its members start.
+    let mut place = vec![(0u32, 0u32); order.len()];
     let mut offsets = Vec::with_capacity(order.len() + 1);
     offsets.push(0u32);
     let mut grid = VoxelGrid {
@@ -210,8 +223,8 @@ pub(super) fn voxel_grid(points: &[Point], leaf: f64) -> Option<Result<VoxelGrid
     let mut end = 0u32;
     for (r, &id) in order.iter().enumerate() {
         let id = id as usize;
-        rank[id] = r as u32;
-        let (s, n) = (sums[id], counts[id]);
+        let (s, n) = acc[id];
+        place[id] = (r as u32, end);
         let nf = n as f64;
         grid.centroids
             .push([(s[0] / nf) as f32, (s[1] / nf) as f32, (s[2] / nf) as f32]);
@@ -223,9 +236,9 @@ pub(super) fn voxel_grid(points: &[Point], leaf: f64) -> Option<Result<VoxelGrid
     // Renumber, and put every point in its place among its voxel's members (input order).
     let mut members = vec![0u32; points.len()];
     for (i, (v, &b)) in grid.voxel_of_point.iter_mut().zip(&before).enumerate() {
-        let r = rank[*v as usize];
+        let (r, start) = place[*v as usize];
         *v = r;
-        members[(offsets[r as usize] + b) as usize] = i as u32;
+        members[(start + b) as usize] = i as u32;
     }
     grid.members = VoxelMembers {
         offsets,
