@@ -702,6 +702,29 @@ mod tests {
     }
 
     #[test]
+    fn far_points_take_the_general_cell_path_and_match_the_reference() {
+        // Quotients p / eps beyond 2^20: the cells come from `keys::cells` (relative cells,
+        // minimum 0) instead of the fast floor.
+        let mut pts = Vec::new();
+        for i in 0..60 {
+            let d = (i % 20) as f32 * 0.0004;
+            let k = (i / 20) as f32;
+            pts.push([2000.0 + d, -3000.0 + 0.01 * k, 1500.0 - d]);
+        }
+        let params = DbscanParams {
+            eps: 0.001,
+            min_pts: 3,
+        };
+        assert!(2000.0 / params.eps > (1u64 << 20) as f64);
+        let c = dbscan(&pts, &params).unwrap();
+        let r = crate::reference::dbscan(&pts, &params);
+        assert_eq!(c.labels(), r.labels());
+        assert_eq!(c.core(), r.core());
+        assert_eq!(c.sizes(), r.sizes());
+        assert!(c.num_clusters() >= 1);
+    }
+
+    #[test]
     fn min_pts_one_makes_every_point_core() {
         let c = dbscan(
             &[[0.0; 3], [9.0, 0.0, 0.0]],
