@@ -70,8 +70,12 @@ pub enum DbscanError {
         /// The point.
         point: Point,
     },
-    /// The cloud spans more than 2^21 cells of size eps along an axis.
-    #[error("cloud spans {cells} cells of {eps} m along axis {axis} (at most 2^21)")]
+    /// The cloud spans more than 2^21 cells of size eps along an axis, or so many along all
+    /// three that a cell key (each axis padded by a cell) would not fit 64 bits (two axes of
+    /// 2^21 - 1 cells or more; `axis` is then the widest).
+    #[error(
+        "cloud spans {cells} cells of {eps} m along axis {axis} (at most 2^21, and the cell keys of all three axes together at most 64 bits)"
+    )]
     ExtentTooLarge {
         /// 0 = x, 1 = y, 2 = z.
         axis: usize,
@@ -286,6 +290,15 @@ pub fn dbscan(points: &[Point], params: &DbscanParams) -> Result<Clustering, Dbs
     let bits = |e: i64| 64 - ((e + 1) as u64).leading_zeros(); // holds 0..=e+1
     let (by, bz) = (bits(extent[1]), bits(extent[2]));
     let total_bits = bits(extent[0]) + by + bz;
+    if total_bits > 64 {
+        // The padded keys and their neighbours' (`key + delta`) would wrap.
+        let axis = (0..3).rev().max_by_key(|&k| extent[k]).unwrap_or(0);
+        return Err(DbscanError::ExtentTooLarge {
+            axis,
+            cells: extent[axis] as i128,
+            eps,
+        });
+    }
     let key_of = |c: &[i32; 3]| -> u64 {
         let r = |k: usize| (c[k].wrapping_sub(lo[k]) as u32 as u64) + 1;
         (r(0) << (by + bz)) | (r(1) << bz) | r(2)
@@ -722,6 +735,35 @@ mod tests {
         assert_eq!(c.core(), r.core());
         assert_eq!(c.sizes(), r.sizes());
         assert!(c.num_clusters() >= 1);
+    }
+
+    #[test]
+    fn keys_wider_than_64_bits_are_an_error_not_a_wrong_answer() {
+        // 2^21 cells of eps along every axis: each padded axis needs 22 bits, 66 in all (the
+        // keys used to wrap silently and split these clusters).
+        let mut pts = Vec::new();
+        for base in [
+            [0.0f32, 0.0, 0.0],
+            [2097.142, 2097.142, 2097.142],
+            [1048.57, 2097.1515, 2097.1515],
+        ] {
+            for i in 0..20 {
+                pts.push([base[0] + i as f32 * 0.0005, base[1], base[2]]);
+            }
+        }
+        let params = DbscanParams {
+            eps: 0.001,
+            min_pts: 3,
+        };
+        assert!(matches!(
+            dbscan(&pts, &params),
+            Err(DbscanError::ExtentTooLarge { axis: 0, .. })
+        ));
+        // Without the far corner (64 bits) it runs and matches the reference.
+        let near = &pts[..40];
+        let c = dbscan(near, &params).unwrap();
+        assert_eq!(c.labels(), crate::reference::dbscan(near, &params).labels());
+        assert_eq!(c.sizes(), &[20, 20]);
     }
 
     #[test]
