@@ -691,7 +691,7 @@ impl TunnelDetector {
             let hull = parry3d_f64::shape::ConvexPolyhedron::from_convex_hull(&p.bucket_vertices);
             match hull
                 .as_ref()
-                .and_then(|h| self.model_distance(h, members, &f.points, &env, &env_ids))
+                .and_then(|h| self.model_distance(h, &grid, &f.points, &env, &env_ids))
             {
                 Some((d, b, e)) => {
                     r.model_clearance = d;
@@ -734,11 +734,12 @@ impl TunnelDetector {
     fn model_distance(
         &self,
         hull: &parry3d_f64::shape::ConvexPolyhedron,
-        members: &lhd_pointcloud::voxel::VoxelMembers,
+        grid: &lhd_pointcloud::VoxelGrid,
         originals: &[Point],
         env: &[Point],
         env_ids: &[usize],
     ) -> Option<(f64, Point, Point)> {
+        let members = grid.members();
         // Exact point-to-hull distances (parry's GJK agrees to 1e-9 m, at twice the cost).
         let hd = crate::shadow::HullDistance::new(hull);
         let reach = self.cfg.distance.refine_below + self.cfg.delta();
@@ -771,13 +772,9 @@ impl TunnelDetector {
                 if d - self.cfg.delta() - slack > b.0 {
                     break;
                 }
-                let c = env[j];
-                let rho = m
-                    .iter()
-                    .map(|&i| lhd_pointcloud::dist2(&originals[i as usize], &c))
-                    .fold(0.0f64, f64::max)
-                    .sqrt();
-                if d - rho * (1.0 + 1e-12) - slack > b.0 {
+                let rho =
+                    lhd_pointcloud::refine::member_radius(grid, members, originals, env_ids[j]);
+                if d - rho - slack > b.0 {
                     continue;
                 }
             }

@@ -44,6 +44,24 @@ pub struct OriginalPair {
 /// Upper bound of `|p - c|` over the points `p` of the cube of voxel `index` (leaf `leaf`),
 /// for the voxel's centroid `c`, with a margin for the rounding of `floor(p / leaf)` and of
 /// this computation.
+/// The distance from voxel `v`'s centroid to its farthest member (an original point of the voxel),
+/// plus the rounding slack of [`cube_radius`]: every member lies within it. At most the cube's
+/// radius, usually much less.
+pub fn member_radius(
+    grid: &VoxelGrid,
+    members: &VoxelMembers,
+    originals: &[Point],
+    v: usize,
+) -> f64 {
+    let c = grid.centroids[v];
+    let m = members
+        .of(v)
+        .iter()
+        .map(|&i| dist2(&originals[i as usize], &c))
+        .fold(0.0f64, f64::max);
+    m.sqrt() * (1.0 + 1e-12) + 1e-9
+}
+
 fn cube_radius(c: &Point, index: &[i64; 3], leaf: f64) -> f64 {
     cube_radius2(c, index, leaf).sqrt() * (1.0 + 1e-12) + 1e-9
 }
@@ -197,13 +215,7 @@ pub fn closest_original_pair(
             // `u` cannot be strictly closer, so skipping it changes no result, only the work.
             let rv = |v: usize, tight: &mut Vec<f64>| {
                 if tight[v].is_nan() {
-                    let c = grid.centroids[v];
-                    let m = members
-                        .of(v)
-                        .iter()
-                        .map(|&i| dist2(&originals[i as usize], &c))
-                        .fold(0.0f64, f64::max);
-                    tight[v] = m.sqrt() * (1.0 + 1e-12) + 1e-9;
+                    tight[v] = member_radius(grid, members, originals, v);
                 }
                 tight[v]
             };
