@@ -268,33 +268,6 @@ impl NearestIndex {
         }
     }
 
-    /// The smallest squared distance from `q` to an indexed point within distance `r`
-    /// (inclusive), if any: the squared distance of [`NearestIndex::nearest_within`], found by
-    /// one scan of the cells that the cube of half-side `r` around `q` touches (cheaper than
-    /// the shells when `r` is a few cells; which of several equally near points is nearest is
-    /// not decided here).
-    pub(crate) fn min_d2_within(&self, q: &Point, r: f64) -> Option<f64> {
-        if self.points.is_empty() || !q.iter().all(|c| c.is_finite()) || r.is_nan() || r < 0.0 {
-            return None;
-        }
-        // The cells of `for_each_within`, the minimum without a callback.
-        let (lo, hi) = self.cells_within(q, r);
-        let mut best = f64::INFINITY;
-        if lo[2] <= hi[2] {
-            for x in lo[0]..=hi[0] {
-                for y in lo[1]..=hi[1] {
-                    let column = (x * self.dims[1] + y) * self.dims[2];
-                    let a = self.offsets[(column + lo[2]) as usize] as usize;
-                    let b = self.offsets[(column + hi[2] + 1) as usize] as usize;
-                    for p in &self.points[a..b] {
-                        best = best.min(dist2(q, p));
-                    }
-                }
-            }
-        }
-        (best <= r * r).then_some(best)
-    }
-
     /// Heap bytes.
     pub fn heap_bytes(&self) -> usize {
         self.offsets.capacity() * 4 + self.points.capacity() * 12 + self.ids.capacity() * 4
@@ -549,10 +522,9 @@ mod tests {
     }
 
     /// `for_each_within` reports the points in the order of the plain scan of its cells (the
-    /// bit-mask path for long columns included), and `min_d2_within` is the squared distance
-    /// of `nearest_within`.
+    /// bit-mask path for long columns included).
     #[test]
-    fn for_each_within_keeps_the_scan_order_and_min_d2_the_nearest() {
+    fn for_each_within_keeps_the_scan_order() {
         let mut s = 99u64;
         let mut rnd = || {
             s = s
@@ -597,12 +569,6 @@ mod tests {
                     }
                 }
                 assert_eq!(got, want);
-                let nearest = idx.nearest_within(&q, r).map(|n| n.distance);
-                let min = idx.min_d2_within(&q, r);
-                assert_eq!(nearest.is_some(), min.is_some());
-                if let (Some(n), Some(m)) = (nearest, min) {
-                    assert_eq!(n, m.sqrt());
-                }
             }
         }
     }
