@@ -231,6 +231,24 @@ impl HullDistance {
         self.closest(p).0
     }
 
+    /// [`HullDistance::distance`] when it can be at most `limit`, `None` when the planes of
+    /// the faces alone show that it is more: the hull lies inside every face's plane, so a
+    /// point's signed distance to any of them is at most its distance to the hull. Costs one
+    /// dot product per triangle when it answers `None` (a point facing one face of the hull
+    /// has its distance to that face's plane as its distance to the hull).
+    pub fn distance_within(&self, p: &Point3<f64>, limit: f64) -> Option<f64> {
+        let v = p.coords;
+        let lower = self
+            .tris
+            .iter()
+            .map(|(t, n)| n.dot(&(v - t[0])))
+            .fold(f64::NEG_INFINITY, f64::max);
+        if lower > limit {
+            return None;
+        }
+        Some(self.distance(p))
+    }
+
     /// Distance from `p` to the hull and the closest point of the (solid) hull: `p` itself
     /// inside.
     pub fn closest(&self, p: &Point3<f64>) -> (f64, Point3<f64>) {

@@ -742,35 +742,69 @@ impl TunnelDetector {
         let members = grid.members();
         // Exact point-to-hull distances (parry's GJK agrees to 1e-9 m, at twice the cost).
         let hd = crate::shadow::HullDistance::new(hull);
-        let reach = self.cfg.distance.refine_below + self.cfg.delta();
+        let delta = self.cfg.delta();
+        let reach = self.cfg.distance.refine_below + delta;
         let inside = grown_box(hull.points(), reach);
         let to_p3 = |q: &Point| Point3::new(q[0] as f64, q[1] as f64, q[2] as f64);
-        let near: Vec<(usize, f64)> = env
+        // The hull lies in the box of its vertices, so the distance to that box is a lower bound
+        // of the distance to the hull (and costs a few operations, not a hull query). Candidates
+        // by that bound, nearest first: (bound, position in env, hull distance once computed).
+        let bounds = vertex_box(hull.points());
+        let mut cand: Vec<(f64, usize, f64)> = env
             .iter()
             .enumerate()
             .filter(|(_, q)| inside(q))
-            .map(|(j, q)| (j, hd.distance(&to_p3(q))))
-            .filter(|&(_, d)| d <= reach)
+            .map(|(j, q)| (bounds.distance(q), j, f64::NAN))
             .collect();
-        let d_v = near.iter().map(|x| x.1).fold(f64::INFINITY, f64::min);
+        cand.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        // The voxel level: the least hull distance of a candidate centroid (those within `reach`
+        // count), exact once the bound of the next candidate exceeds it.
+        let slack = 1e-9;
+        let mut d_v = f64::INFINITY;
+        for c in cand.iter_mut() {
+            if c.0 - slack > d_v {
+                break;
+            }
+            // Only a centroid that can be nearer than the least so far needs its distance.
+            if let Some(d) = hd.distance_within(&to_p3(&env[c.1]), d_v.min(reach) + slack) {
+                c.2 = d;
+                if d <= reach {
+                    d_v = d_v.min(d);
+                }
+            }
+        }
         if !d_v.is_finite() {
             return None;
         }
-        let cut = d_v + 2.0 * self.cfg.delta();
-        // Nearest voxels first; the distance to the hull changes by at most the distance moved,
-        // so a voxel whose centroid is more than its own radius (farthest member, with a slack
-        // for rounding) beyond the best original so far holds no closer original and is skipped,
-        // and once `d - delta` exceeds it no later voxel can. The minimum is over
-        // `(distance, voxel, original)`: the same original as a scan in environment order.
-        let mut order: Vec<(usize, f64)> = near.iter().copied().filter(|x| x.1 <= cut).collect();
-        order.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
-        let slack = 1e-9;
+        // The originals of the voxels whose centroid is within `cut` (and `reach`) of the hull.
+        // The distance to the hull changes by at most the distance moved, and an original is
+        // within `delta` (within its voxel's own radius) of its centroid: a voxel whose bound,
+        // less `delta`, exceeds the best original so far ends the search (the bounds ascend), one
+        // whose centroid is more than its own radius beyond it is skipped. The minimum is over
+        // `(distance, voxel, original)`: the same original whatever the order of the search.
+        let cut = d_v + 2.0 * delta;
         let mut best: Option<(f64, usize, u32, Point)> = None;
-        for &(j, d) in &order {
-            let m = members.of(env_ids[j]);
+        for c in cand.iter_mut() {
+            let (lb, j) = (c.0, c.1);
+            if lb - slack > cut || best.is_some_and(|b| lb - delta - slack > b.0) {
+                break;
+            }
+            if c.2.is_nan() {
+                // Beyond `cut`, `reach`, or more than `delta` beyond the best original: skipped
+                // below whatever its exact distance.
+                let limit = best.map_or(f64::INFINITY, |b| b.0 + delta + slack);
+                match hd.distance_within(&to_p3(&env[j]), limit.min(cut).min(reach) + slack) {
+                    Some(d) => c.2 = d,
+                    None => continue,
+                }
+            }
+            let d = c.2;
+            if d > cut || d > reach {
+                continue;
+            }
             if let Some(b) = best {
-                if d - self.cfg.delta() - slack > b.0 {
-                    break;
+                if d - delta - slack > b.0 {
+                    continue;
                 }
                 let rho =
                     lhd_pointcloud::refine::member_radius(grid, members, originals, env_ids[j]);
@@ -778,9 +812,17 @@ impl TunnelDetector {
                     continue;
                 }
             }
-            for &i in m {
+            for &i in members.of(env_ids[j]) {
                 let q = originals[i as usize];
-                let di = hd.distance(&to_p3(&q));
+                // An original whose planes put it beyond the best so far can neither beat nor
+                // tie it.
+                let di = match best {
+                    None => hd.distance(&to_p3(&q)),
+                    Some(b) => match hd.distance_within(&to_p3(&q), b.0 + slack) {
+                        Some(d) => d,
+                        None => continue,
+                    },
+                };
                 if best.is_none_or(|b| di < b.0 || (di == b.0 && (j, i) < (b.1, b.2))) {
                     best = Some((di, j, i, q));
                 }
@@ -846,6 +888,39 @@ impl TunnelDetector {
 }
 
 /// A test for "inside the bounding box of `vertices` grown by `reach`".
+/// The axis-aligned box of a hull's vertices.
+struct VertexBox {
+    lo: [f64; 3],
+    hi: [f64; 3],
+}
+
+impl VertexBox {
+    /// Distance from `q` to the box (0 inside), at most the distance to anything in the box.
+    fn distance(&self, q: &Point) -> f64 {
+        let mut s = 0.0;
+        for k in 0..3 {
+            let x = q[k] as f64;
+            let d = (self.lo[k] - x).max(x - self.hi[k]).max(0.0);
+            s += d * d;
+        }
+        s.sqrt()
+    }
+}
+
+fn vertex_box(vertices: &[Point3<f64>]) -> VertexBox {
+    let mut b = VertexBox {
+        lo: [f64::INFINITY; 3],
+        hi: [f64::NEG_INFINITY; 3],
+    };
+    for v in vertices {
+        for k in 0..3 {
+            b.lo[k] = b.lo[k].min(v[k]);
+            b.hi[k] = b.hi[k].max(v[k]);
+        }
+    }
+    b
+}
+
 fn grown_box(vertices: &[Point3<f64>], reach: f64) -> impl Fn(&Point) -> bool {
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
