@@ -898,9 +898,9 @@ impl VertexBox {
     /// Distance from `q` to the box (0 inside), at most the distance to anything in the box.
     fn distance(&self, q: &Point) -> f64 {
         let mut s = 0.0;
-        for k in 0..3 {
-            let x = q[k] as f64;
-            let d = (self.lo[k] - x).max(x - self.hi[k]).max(0.0);
+        for ((&x, lo), hi) in q.iter().zip(self.lo).zip(self.hi) {
+            let x = x as f64;
+            let d = (lo - x).max(x - hi).max(0.0);
             s += d * d;
         }
         s.sqrt()
