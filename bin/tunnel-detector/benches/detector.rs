@@ -23,8 +23,9 @@
 //!
 //! - `detector_default_sim_frame/{paper,kinematic}/{wall,cpu}`: the reference frame over and over
 //!   with `TunnelConfig::default()`. `wall` is criterion's usual wall-clock time, `cpu` this
-//!   thread's CPU time from `getrusage(RUSAGE_THREAD)` (on a shared 2-core machine the wall time
-//!   includes waiting for the CPU). Stage times (µs) of one run are printed to stderr.
+//!   thread's CPU time from `CLOCK_THREAD_CPUTIME_ID` (on a shared 2-core machine the wall time
+//!   includes waiting for the CPU; `getrusage`, used before, scaled coarse ticks and read more
+//!   than the wall time). Stage times (µs) of one run are printed to stderr.
 //! - `stages_default_sim_frame/*`: each stage alone on the reference frame, including the exact
 //!   refinement `lhd_pointcloud::refine::closest_original_pair`.
 //! - `judge_frames/{paper,kinematic}`: the frame set judged in turn (each iteration the next frame,
@@ -34,6 +35,7 @@
 //!   (without the copy the range filter reads a frame last touched 30 frames ago: ~0.5 ms instead
 //!   of ~0.25 ms on this machine). The detector's configuration is the `[tunnel]` section of
 //!   `config/tunnel-detector.toml` (the running system's), with the mode set per group.
+//!   `judge_frames/{paper,kinematic}/cpu`: the same in this thread's CPU time.
 //!
 //! `cargo bench -p tunnel-detector --bench detector` (e.g. `-- judge_frames` for the set only).
 //!
@@ -85,13 +87,9 @@ fn read<T: serde::de::DeserializeOwned>(name: &str) -> T {
 }
 
 fn thread_cpu() -> Duration {
-    use nix::sys::resource::{UsageWho, getrusage};
-    let u = getrusage(UsageWho::RUSAGE_THREAD).expect("getrusage");
-    let t = u.user_time();
-    let s = u.system_time();
-    Duration::from_micros(
-        (t.tv_sec() * 1_000_000 + t.tv_usec() + s.tv_sec() * 1_000_000 + s.tv_usec()) as u64,
-    )
+    use nix::time::{ClockId, clock_gettime};
+    let t = clock_gettime(ClockId::CLOCK_THREAD_CPUTIME_ID).expect("thread CPU clock");
+    Duration::new(t.tv_sec() as u64, t.tv_nsec() as u32)
 }
 
 /// Which frame: scenario name, sensor seed, scenario time (s).
@@ -423,7 +421,7 @@ fn bench(c: &mut Criterion) {
                     std::hint::black_box(det.judge(points, pose));
                 }
                 let cpu = thread_cpu() - t0;
-                // getrusage ticks coarsely on some kernels: never report less than nothing.
+                // A clock that did not advance (none seen here): never report less than nothing.
                 if cpu.is_zero() { w0.elapsed() } else { cpu }
             })
         });
@@ -450,6 +448,23 @@ fn bench(c: &mut Criterion) {
                     let t0 = Instant::now();
                     std::hint::black_box(det.judge(&decoded, pose));
                     total += t0.elapsed();
+                }
+                total
+            })
+        });
+        // The same, in this thread's CPU time (without the time the host or the other process
+        // kept the CPU).
+        let mut next = 0;
+        grp.bench_function(format!("{}/cpu", mode_name(mode)), |b| {
+            b.iter_custom(|iters| {
+                let mut total = Duration::ZERO;
+                for _ in 0..iters {
+                    let (points, pose) = work[next];
+                    next = (next + 1) % work.len();
+                    let decoded = decoded(points);
+                    let t0 = thread_cpu();
+                    std::hint::black_box(det.judge(&decoded, pose));
+                    total += thread_cpu() - t0;
                 }
                 total
             })
