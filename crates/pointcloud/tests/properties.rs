@@ -376,3 +376,44 @@ fn a_dense_blob_uses_memory_linear_in_points() {
     assert_eq!(c.sizes(), &[5_000]);
     assert!(c.work_bytes() < 200 * pts.len(), "{} bytes", c.work_bytes());
 }
+
+/// Points for the range filter: runs inside and outside the range (as a scan gives them),
+/// points exactly at the range, NaN and infinite coordinates, lengths that are not a multiple of
+/// the filter's chunk.
+fn range_cloud() -> impl Strategy<Value = Vec<Point>> {
+    let special = prop_oneof![
+        4 => prop::array::uniform3(-9.0f32..9.0),
+        1 => Just([7.0f32, 0.0, 0.0]),
+        1 => Just([0.0f32, -7.0, 0.0]),
+        1 => Just([f32::NAN, 1.0, 0.0]),
+        1 => Just([0.0f32, f32::INFINITY, 0.0]),
+        1 => Just([0.0f32, 0.0, f32::NEG_INFINITY]),
+    ];
+    prop::collection::vec((special, 1usize..90), 0..12).prop_map(|runs| {
+        runs.into_iter()
+            .flat_map(|(p, k)| std::iter::repeat_n(p, k))
+            .collect()
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(300))]
+
+    #[test]
+    fn range_filter_matches_a_plain_filter(pts in range_cloud(), d_max in prop_oneof![Just(7.0), 0.5f64..12.0, Just(f64::INFINITY)]) {
+        let finite = |p: &Point| p.iter().all(|c| c.is_finite());
+        let want: Vec<Point> = pts
+            .iter()
+            .copied()
+            .filter(|p| finite(p) && dist2(p, &[0.0; 3]) < d_max * d_max)
+            .collect();
+        let non_finite = pts.iter().filter(|p| !finite(p)).count();
+        let got = lhd_pointcloud::range_filter(&pts, d_max).unwrap();
+        prop_assert_eq!(&got.points, &want);
+        prop_assert_eq!(got.non_finite, non_finite);
+        prop_assert_eq!(got.out_of_range, pts.len() - want.len() - non_finite);
+        let (x, y, z): (Vec<f32>, Vec<f32>, Vec<f32>) =
+            (pts.iter().map(|p| p[0]).collect(), pts.iter().map(|p| p[1]).collect(), pts.iter().map(|p| p[2]).collect());
+        prop_assert_eq!(lhd_pointcloud::range_filter_xyz(&x, &y, &z, d_max).unwrap(), got);
+    }
+}
