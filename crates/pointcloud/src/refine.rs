@@ -203,7 +203,9 @@ pub fn closest_original_pair(
     let mut near: Vec<usize> = Vec::new();
     for g in &a_groups {
         let centre = [0, 1, 2].map(|k| ((g.bounds.lo[k] + g.bounds.hi[k]) / 2.0) as f32);
-        let half = g.bounds.half_diagonal() * (1.0 + 1e-9) + 1e-6;
+        // With a slack for the rounding of the centre to f32 (relative 6e-8).
+        let far = centre.iter().fold(0.0f64, |m, &c| m.max((c as f64).abs()));
+        let half = g.bounds.half_diagonal() * (1.0 + 1e-9) + 1e-6 * (1.0 + far);
         near.clear();
         b_index.for_each_within(&centre, half + best_d2.sqrt() + rb_max, |j, _| near.push(j));
         for &j in &near {

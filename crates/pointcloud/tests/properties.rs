@@ -417,3 +417,37 @@ proptest! {
         prop_assert_eq!(lhd_pointcloud::range_filter_xyz(&x, &y, &z, d_max).unwrap(), got);
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(100))]
+
+    /// Far from the origin (f32 coordinates then carry only a few millimetres of fraction): two
+    /// noisy patches facing each other, as a wall and a bucket would, split by x.
+    #[test]
+    fn closest_original_pair_far_from_the_origin(
+        offset in prop_oneof![Just(0.0f32), 100.0f32..3000.0],
+        gap in 0.01f32..1.2,
+        pts in prop::collection::vec(prop::array::uniform3(0.0f32..1.0), 20..300),
+    ) {
+        let cloud: Vec<Point> = pts
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let x = if i % 2 == 0 { p[0] * 0.05 } else { 0.05 + gap + p[0] * 0.05 };
+                [offset + x, offset + p[1] * 1.5, -offset + p[2] * 1.5]
+            })
+            .collect();
+        let g = voxel_grid(&cloud, 0.1).unwrap();
+        let split = offset + 0.05 + gap / 2.0;
+        let (a, b): (Vec<usize>, Vec<usize>) = (0..g.len()).partition(|&v| g.centroids[v][0] < split);
+        prop_assume!(!a.is_empty() && !b.is_empty());
+        let members = g.members();
+        let idx = NearestIndex::new(&b.iter().map(|&v| g.centroids[v]).collect::<Vec<_>>());
+        let got = lhd_pointcloud::refine::closest_original_pair(&g, members, &cloud, &a, &b, &idx, None).unwrap();
+        let orig = |ids: &[usize]| -> Vec<Point> {
+            ids.iter().flat_map(|&v| members.of(v).iter().map(|&i| cloud[i as usize])).collect()
+        };
+        let (d, _, _) = reference::closest_pair(&orig(&a), &orig(&b)).unwrap();
+        prop_assert_eq!(got.distance, d);
+    }
+}
