@@ -841,19 +841,21 @@ impl TunnelDetector {
     ) -> Result<Vec<Role>, FaultReason> {
         let k = &self.cfg.kinematic;
         let mut n_bucket = 0;
+        let bucket = p.bucket.containment(k.bucket_margin);
+        let machine: Vec<_> = p
+            .machine
+            .iter()
+            .map(|m| m.containment(k.machine_margin))
+            .collect();
         // First the volumes; `Other` for now for everything outside them.
         let mut roles: Vec<Role> = voxels
             .iter()
             .map(|v| {
                 let q = Point3::new(v[0] as f64, v[1] as f64, v[2] as f64);
-                if p.bucket.contains_point(&q, k.bucket_margin) {
+                if bucket.contains(&q) {
                     n_bucket += 1;
                     Role::Bucket
-                } else if p
-                    .machine
-                    .iter()
-                    .any(|m| m.contains_point(&q, k.machine_margin))
-                {
+                } else if machine.iter().any(|m| m.contains(&q)) {
                     Role::Machine
                 } else {
                     Role::Other

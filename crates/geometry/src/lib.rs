@@ -18,7 +18,7 @@ mod obb;
 mod sat;
 pub mod truck;
 
-pub use obb::{AabbConfig, Obb};
+pub use obb::{AabbConfig, Containment, Obb};
 pub use sat::{
     EDGE_PARALLEL_TOLERANCE, SatAxis, SatFrame, SatResult, sat_obb_obb, sat_obb_obb_with_tolerance,
 };

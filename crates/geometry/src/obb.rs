@@ -178,9 +178,55 @@ impl Obb {
         (0..3).all(|i| q[i].abs() <= self.half_extents[i] + tol)
     }
 
+    /// [`Obb::contains_point`] for many points with one tolerance: the transposed axes and the
+    /// axis-aligned box around the grown box computed once.
+    pub fn containment(&self, tol: Real) -> Containment {
+        // The grown box's reach along each world axis, and a slack far above the rounding of
+        // the exact test, so that the quick rejection never rejects a point the test accepts.
+        let reach = Vector3::from_fn(|k, _| {
+            (0..3)
+                .map(|i| self.axes[(k, i)].abs() * (self.half_extents[i] + tol))
+                .sum::<Real>()
+        });
+        let slack = 1e-9 * (1.0 + self.centre.coords.amax() + reach.amax());
+        Containment {
+            centre: self.centre,
+            to_box: self.axes.transpose(),
+            half_extents: self.half_extents,
+            tol,
+            lo: self.centre - reach.add_scalar(slack),
+            hi: self.centre + reach.add_scalar(slack),
+        }
+    }
+
     /// The parry shape of this box (centred at [`Self::pose`]).
     pub fn cuboid(&self) -> parry3d_f64::shape::Cuboid {
         parry3d_f64::shape::Cuboid::new(self.half_extents)
+    }
+}
+
+/// The point-in-box test of an [`Obb`] grown by a tolerance, prepared once for many points
+/// ([`Obb::containment`]): a point outside the axis-aligned box around it is rejected at once,
+/// any other gets the same arithmetic as [`Obb::contains_point`], so the answers are the same.
+#[derive(Debug, Clone, Copy)]
+pub struct Containment {
+    centre: Point3<Real>,
+    to_box: Matrix3<Real>,
+    half_extents: Vector3<Real>,
+    tol: Real,
+    lo: Point3<Real>,
+    hi: Point3<Real>,
+}
+
+impl Containment {
+    /// [`Obb::contains_point`]`(p, tol)`.
+    #[inline]
+    pub fn contains(&self, p: &Point3<Real>) -> bool {
+        if (0..3).any(|k| p[k] < self.lo[k] || p[k] > self.hi[k]) {
+            return false;
+        }
+        let q = self.to_box * (p - self.centre);
+        (0..3).all(|i| q[i].abs() <= self.half_extents[i] + self.tol)
     }
 }
 
@@ -189,6 +235,58 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn containment_answers_as_contains_point_also_on_the_boundary() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut inside = 0;
+        for _ in 0..300 {
+            let rot = UnitQuaternion::from_euler_angles(
+                rng.random_range(-3.0..3.0),
+                rng.random_range(-3.0..3.0),
+                rng.random_range(-3.0..3.0),
+            );
+            let h = Vector3::new(
+                rng.random_range(0.0..2.0),
+                rng.random_range(0.0..2.0),
+                rng.random_range(0.0..2.0),
+            );
+            let c = Point3::new(
+                rng.random_range(-50.0..50.0),
+                rng.random_range(-50.0..50.0),
+                rng.random_range(-5.0..5.0),
+            );
+            let b = Obb {
+                centre: c,
+                axes: *rot.to_rotation_matrix().matrix(),
+                half_extents: h,
+            };
+            let tol = [0.0, 0.1, rng.random_range(0.0..0.3)][rng.random_range(0..3)];
+            let t = b.containment(tol);
+            for k in 0..400 {
+                // Uniform around the box, or on a face or corner of the grown box (in box
+                // coordinates, a hair inside or outside).
+                let local = if k % 2 == 0 {
+                    Vector3::from_fn(|i, _| rng.random_range(-1.5..1.5) * (h[i] + tol + 0.1))
+                } else {
+                    let f = 1.0 + rng.random_range(-1e-12..1e-12);
+                    Vector3::from_fn(|i, _| {
+                        let e = h[i] + tol;
+                        match rng.random_range(0..3) {
+                            0 => e * f,
+                            1 => -e * f,
+                            _ => rng.random_range(-e..=e),
+                        }
+                    })
+                };
+                let p = c + b.axes * local;
+                let want = b.contains_point(&p, tol);
+                inside += want as usize;
+                assert_eq!(t.contains(&p), want, "{p:?} in {b:?} tol {tol}");
+            }
+        }
+        assert!(inside > 10_000, "{inside}");
+    }
 
     #[test]
     fn pca_box_contains_its_points_and_recovers_a_rotated_box() {
