@@ -437,38 +437,30 @@ fn bench(c: &mut Criterion) {
             .iter()
             .map(|f| (f.points.as_slice(), f.pose(mode)))
             .collect();
-        let mut next = 0;
-        grp.bench_function(mode_name(mode), |b| {
-            b.iter_custom(|iters| {
-                let mut total = Duration::ZERO;
-                for _ in 0..iters {
-                    let (points, pose) = work[next];
-                    next = (next + 1) % work.len();
-                    let decoded = decoded(points);
-                    let t0 = Instant::now();
-                    std::hint::black_box(det.judge(&decoded, pose));
-                    total += t0.elapsed();
-                }
-                total
-            })
-        });
-        // The same, in this thread's CPU time (without the time the host or the other process
+        // Wall time, and this thread's CPU time (without the time the host or the other process
         // kept the CPU).
-        let mut next = 0;
-        grp.bench_function(format!("{}/cpu", mode_name(mode)), |b| {
-            b.iter_custom(|iters| {
-                let mut total = Duration::ZERO;
-                for _ in 0..iters {
-                    let (points, pose) = work[next];
-                    next = (next + 1) % work.len();
-                    let decoded = decoded(points);
-                    let t0 = thread_cpu();
-                    std::hint::black_box(det.judge(&decoded, pose));
-                    total += thread_cpu() - t0;
-                }
-                total
-            })
-        });
+        let base = Instant::now();
+        let clocks: [(String, &dyn Fn() -> Duration); 2] = [
+            (mode_name(mode), &|| base.elapsed()),
+            (format!("{}/cpu", mode_name(mode)), &thread_cpu),
+        ];
+        for (name, now) in clocks {
+            let mut next = 0;
+            grp.bench_function(name, |b| {
+                b.iter_custom(|iters| {
+                    let mut total = Duration::ZERO;
+                    for _ in 0..iters {
+                        let (points, pose) = work[next];
+                        next = (next + 1) % work.len();
+                        let decoded = decoded(points);
+                        let t0 = now();
+                        std::hint::black_box(det.judge(&decoded, pose));
+                        total += now() - t0;
+                    }
+                    total
+                })
+            });
+        }
     }
     grp.finish();
 }
