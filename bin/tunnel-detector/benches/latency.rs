@@ -14,9 +14,10 @@
 //! The latency is split in two: the detector's own time per frame (the status's
 //! `processing_us`: from the decoded frame to the finished status) and the rest (latency minus
 //! processing: the transport, the decoding of the 1.3 MB message and the scheduling of the
-//! detector's thread). The CPU time each program used in the window (from `/proc/PID/stat`) is
-//! printed too, and the whole machine's busy, idle and steal time (`/proc/stat`), to see who
-//! competes with the detector for the cores.
+//! detector's thread). The CPU time and the minor page faults of each program in the window
+//! (from `/proc/PID/stat`) are printed too, and the whole machine's busy, idle and steal time
+//! (`/proc/stat`), to see who competes with the detector for the cores (and whether a program
+//! faults its memory in again every frame: about 2 us per page here).
 //!
 //! **Machine pauses.** This VM (Firecracker, 2 vCPUs) stops as a whole now and then: every CPU
 //! at once, for 5-90 ms, with no steal time accounted. No guest program can avoid that, so the
@@ -207,13 +208,13 @@ impl Procs {
         }
     }
 
-    /// CPU time (user + system) each running child, and this bench (listener and pause
-    /// monitor), has used so far.
-    fn cpu_times(&self) -> Vec<(String, Option<Duration>)> {
+    /// CPU time (user + system) and minor page faults of each running child, and of this
+    /// bench (listener and pause monitor), so far.
+    fn cpu_times(&self) -> Vec<(String, Option<(Duration, u64)>)> {
         self.0
             .iter()
-            .map(|(n, c, _)| (n.clone(), cpu_time(c.id())))
-            .chain([("this bench".to_owned(), cpu_time(std::process::id()))])
+            .map(|(n, c, _)| (n.clone(), proc_usage(c.id())))
+            .chain([("this bench".to_owned(), proc_usage(std::process::id()))])
             .collect()
     }
 
@@ -256,15 +257,17 @@ fn stop_child(name: &str, c: &mut Child, log: &Path) {
 }
 
 /// CPU time (user + system) of a process so far, from `/proc/PID/stat` (None if unreadable).
-fn cpu_time(pid: u32) -> Option<Duration> {
+/// CPU time (user + system) and minor page faults of a process so far, from `/proc/PID/stat`.
+fn proc_usage(pid: u32) -> Option<(Duration, u64)> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     // Fields after the command name (which is in parentheses and may contain spaces): state is
-    // field 3, utime 14 and stime 15 (clock ticks).
+    // field 3, minflt 10, utime 14 and stime 15 (clock ticks).
     let rest = stat.rsplit_once(')')?.1;
     let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks = f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?;
+    let field = |n: usize| f.get(n - 3)?.parse::<u64>().ok();
+    let ticks = field(14)? + field(15)?;
     let hz = clock_ticks_per_second();
-    Some(Duration::from_secs_f64(ticks as f64 / hz))
+    Some((Duration::from_secs_f64(ticks as f64 / hz), field(10)?))
 }
 
 /// The first eight fields of /proc/stat's `cpu` line (clock ticks of all CPUs): user, nice,
@@ -936,6 +939,7 @@ fn run(args: &Args) -> Result<(), String> {
         let (t_from, from) = (*t_from, from);
         let wall = cpu_to.0.duration_since(t_from).as_secs_f64().max(1e-9);
         let mut ours = 0.0;
+        let mut faults = Vec::new();
         let parts: Vec<String> = cpu_to
             .1
             .iter()
@@ -943,8 +947,9 @@ fn run(args: &Args) -> Result<(), String> {
                 let before = from.iter().find(|f| &f.0 == name).and_then(|f| f.1);
                 match (before, to) {
                     (Some(a), Some(b)) => {
-                        let pct = 100.0 * b.saturating_sub(a).as_secs_f64() / wall;
+                        let pct = 100.0 * b.0.saturating_sub(a.0).as_secs_f64() / wall;
                         ours += pct;
+                        faults.push(format!("{name} {}", b.1.saturating_sub(a.1)));
                         format!("{name} {pct:.0} %")
                     }
                     _ => format!("{name} ?"),
@@ -952,6 +957,13 @@ fn run(args: &Args) -> Result<(), String> {
             })
             .collect();
         println!("CPU in the window (100 % = one core): {}", parts.join(", "));
+        // A page fault costs about 2 us on this kind of VM: a program that gives its memory
+        // back to the kernel after every frame pays that again for every page of the next one.
+        println!(
+            "minor page faults in the window ({} frames published): {}",
+            window.len(),
+            faults.join(", ")
+        );
         if let (Some(a), Some(b)) = (machine_from, &cpu_to.2) {
             let hz = clock_ticks_per_second();
             let d = |i: usize| b[i].saturating_sub(a[i]) as f64 / hz;
