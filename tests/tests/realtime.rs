@@ -1,6 +1,8 @@
 //! `realtime_priority`: both detectors run every one of their threads under SCHED_FIFO at the
 //! configured priority (CI runs as root), or, without the permission, stop at once with an error
 //! that names the key and how to grant it; a priority out of range is refused at start.
+//! `timing.retain_heap`: the tunnel detector runs with glibc's tunables that keep its freed heap
+//! memory for the next frame, unless told not to.
 
 mod log_util;
 
@@ -103,5 +105,46 @@ fn a_priority_above_99_is_refused_at_start() {
         assert!(!out.status.success(), "{program} accepted priority 100");
         let e = stderr(&out);
         assert!(e.contains(key) && e.contains("1-99"), "{program}: {e}");
+    }
+}
+
+/// Whether `pid` was started with `GLIBC_TUNABLES` setting the heap's trim threshold (from
+/// `/proc/PID/environ`, the environment it was executed with; glibc cuts that copy after the
+/// first tunable it parses, so only the first of `lhd_app::memory::TUNABLES` is looked for).
+fn started_with_tunables(pid: u32) -> bool {
+    let env = std::fs::read(format!("/proc/{pid}/environ")).expect("environ");
+    let var = format!("{}=", lhd_app::memory::VAR);
+    let key = lhd_app::memory::TUNABLES[0].0.as_bytes();
+    env.split(|&b| b == 0).any(|kv| {
+        kv.strip_prefix(var.as_bytes())
+            .is_some_and(|v| v.windows(key.len()).any(|w| w == key))
+    })
+}
+
+#[test]
+fn tunnel_detector_keeps_its_heap_memory_unless_told_not_to() {
+    for retain in [true, false] {
+        let url = lcm::udpm::test_url();
+        let hb = Collector::start(&url, "HEARTBEAT_TUNNEL_DETECTOR");
+        let mut cmd = Command::new(lhd_system_tests::bin("tunnel-detector"));
+        cmd.arg("--lcm-url").arg(&url);
+        cmd.args(["--set", "tunnel.mode=paper"]);
+        cmd.args(["--set", &format!("timing.retain_heap={retain}")]);
+        cmd.env_remove(lhd_app::memory::VAR);
+        let mut p = Proc::spawn(&mut cmd, "tunnel-detector");
+        let t = Instant::now();
+        while hb.count() == 0 {
+            assert!(p.running(), "tunnel-detector exited: {}", p.stderr_so_far());
+            assert!(t.elapsed() < Duration::from_secs(20), "no heartbeat");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        // Executed again with the tunables (the same process, so the same id), or not at all.
+        assert_eq!(
+            started_with_tunables(p.pid()),
+            retain,
+            "retain_heap = {retain}"
+        );
+        let out = p.interrupt(Duration::from_secs(10));
+        assert_success(&out, "tunnel-detector");
     }
 }

@@ -872,6 +872,11 @@ fn check(frames: usize) {
 }
 
 fn main() {
+    // As the program does (`timing.retain_heap`): without it this process returned each judge's
+    // memory to the kernel and faulted it in again (580 page faults, 1.2-1.9 ms per judge here).
+    if let Err(e) = lhd_app::memory::retain_heap() {
+        eprintln!("cannot execute the bench again with glibc's tunables set: {e}");
+    }
     if let Some(k) = std::env::var("DETECTOR_CHECK")
         .ok()
         .and_then(|s| s.parse().ok())

@@ -30,6 +30,13 @@ pub struct Timing {
     /// SCHED_FIFO priority of the detector's threads (0 = normal scheduling).
     #[serde(default)]
     pub realtime_priority: u8,
+    /// Keep freed heap memory for the next frame (glibc's tunables, see `lhd_app::memory`).
+    #[serde(default = "yes")]
+    pub retain_heap: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 /// Optional outputs.

@@ -69,6 +69,16 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     let cfg = Config::load(&cli.common)?;
+    // First, before any thread: on success this executes the program again and does not return.
+    if cfg.timing.retain_heap
+        && let Err(e) = lhd_app::memory::retain_heap()
+    {
+        tracing::warn!(
+            "{PROGRAM}: cannot execute itself again with {} set ({e}): freed heap memory may be \
+             returned to the kernel and faulted in again every frame",
+            lhd_app::memory::VAR
+        );
+    }
     if let Some(dir) = &cli.dump {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("cannot create dump folder {}", dir.display()))?;

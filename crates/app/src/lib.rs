@@ -17,6 +17,7 @@ pub mod cli;
 pub mod clock;
 pub mod config;
 pub mod heartbeat;
+pub mod memory;
 pub mod rate;
 pub mod realtime;
 pub mod shutdown;
