@@ -48,8 +48,10 @@
 //! wall time and of each stage time, its counts), then over the frames min / median / p90 / max of
 //! those per-frame medians (and which frame is the slowest), the counts (min / median / max) and
 //! the states. For instruction counts (repeatable on a loaded machine), e.g.
-//! `DETECTOR_REPEAT=5 DETECTOR_ONLY=kinematic valgrind --tool=callgrind target/release/deps/detector-*`,
+//! `DETECTOR_REPEAT=5 DETECTOR_ONLY=kinematic valgrind --tool=callgrind --trace-children=yes target/release/deps/detector-*`,
 //! then `callgrind_annotate --inclusive=yes` and divide by `N` (by `N x frames` for the set).
+//! (`--trace-children=yes` because the bench, like the program, first executes itself again with
+//! glibc's tunables set, `lhd_app::memory::retain_heap`; without it valgrind records nothing.)
 //! `DETECTOR_CHECK=K` compares the stages with the brute-force references on K frames (see
 //! [`check`]).
 
