@@ -21,13 +21,19 @@ fn read<T: serde::de::DeserializeOwned>(name: &str) -> T {
         .unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
-/// Per frame: (t, truth clearance, paper result, kinematic result).
-fn run(scenario: &str, every: usize) -> Vec<(f64, f64, String, TunnelResult, TunnelResult)> {
-    let cfg: SimConfig = read("sim.toml");
+type Row = (f64, f64, String, TunnelResult, TunnelResult);
+
+/// Per frame: (t, truth clearance, nearest part, paper result, kinematic result), with the
+/// shipped configuration.
+fn run(scenario: &str, every: usize) -> Vec<Row> {
+    run_with(scenario, every, read("sim.toml"), read("machine.toml"))
+}
+
+/// [`run`] with the simulator's and the machine model's configuration given.
+fn run_with(scenario: &str, every: usize, cfg: SimConfig, machine: MachineConfig) -> Vec<Row> {
     let file: ScenarioFile = read(&format!("scenarios/{scenario}.toml"));
     let sc = Scenario::new(file, cfg.scene.truck_pose).unwrap();
     let sim = Simulation::new(cfg, sc, 7).unwrap();
-    let machine: MachineConfig = read("machine.toml");
     let model = MachineModel::from_config(&machine).unwrap();
     let paper = TunnelDetector::new(TunnelConfig {
         mode: Mode::Paper,
@@ -68,7 +74,7 @@ fn expected(truth: f64, tol: f64) -> Option<State> {
     }
 }
 
-fn report(name: &str, rows: &[(f64, f64, String, TunnelResult, TunnelResult)]) {
+fn report(name: &str, rows: &[Row]) {
     for (t, truth, part, p, q) in rows {
         eprintln!(
             "{name} t={t:5.1} truth {truth:6.3} {part:10} | paper {:9} {:6.3} sizes {:?} | kinematic {:9} {:6.3} (obs {:6.3} model {:6.3} hidden {:6.3}) bucket {} {:?}",
@@ -97,8 +103,8 @@ fn severity(s: State) -> u8 {
 
 /// Frames where `r` says less than the truth calls for (a miss), and more (a false alarm).
 fn misses_and_false_alarms(
-    rows: &[(f64, f64, String, TunnelResult, TunnelResult)],
-    pick: impl Fn(&(f64, f64, String, TunnelResult, TunnelResult)) -> &TunnelResult,
+    rows: &[Row],
+    pick: impl Fn(&Row) -> &TunnelResult,
 ) -> (Vec<f64>, Vec<f64>) {
     let (mut miss, mut false_alarm) = (Vec::new(), Vec::new());
     for row in rows {
@@ -200,5 +206,55 @@ fn near_contact_shows_the_paper_modes_failure_and_the_kinematic_modes_alarm() {
         "t={}: {}",
         closest.0,
         closest.4.clearance
+    );
+}
+
+/// A LiDAR mounted tilted (pitched down, rolled and yawed a little), written with the same
+/// `[roll, pitch, yaw]` in `sim.toml` and `machine.toml`, is the same mount to the simulator and
+/// to the detector's machine model: the kinematic mode finds the bucket where the sensor sees it.
+#[test]
+fn a_tilted_lidar_mount_means_the_same_to_the_simulator_and_the_machine_model() {
+    let rpy = [0.04, 0.15, -0.06];
+    let mut cfg: SimConfig = read("sim.toml");
+    cfg.lidar.rpy = rpy;
+    let mut machine: MachineConfig = read("machine.toml");
+    machine.lidar_mount.rpy = rpy;
+    assert_eq!(machine.lidar_mount.position, cfg.lidar.position);
+
+    // The transforms themselves.
+    let sim_mount = lhd_sim::lidar::Lidar::new(&cfg.lidar).mount();
+    let model_mount = machine.lidar_mount.t_bl().unwrap();
+    assert!(
+        (sim_mount.to_homogeneous() - model_mount.to_homogeneous()).amax() < 1e-12,
+        "simulator {sim_mount} vs machine model {model_mount}"
+    );
+    // Positive pitch tips the optical axis down in both.
+    assert!((sim_mount.rotation * nalgebra::Vector3::x()).z < -0.1);
+
+    // And the detector on the frames: the bucket is seen every frame, no alarm is missed.
+    let rows = run_with("wall_left", 5, cfg, machine);
+    report("wall_left tilted", &rows);
+    for r in &rows {
+        assert!(
+            r.4.counts.bucket > 0 && r.4.state != State::Fault,
+            "t={}: kinematic {} bucket points {} ({:?})",
+            r.0,
+            r.4.state.name(),
+            r.4.counts.bucket,
+            r.4.fault
+        );
+    }
+    let (miss, fa) = misses_and_false_alarms(&rows, |r| &r.4);
+    assert!(miss.is_empty(), "kinematic mode missed at t = {miss:?}");
+    // As with the level mount (above): false alarms only near the threshold, at most half.
+    let th = lhd_detection::Thresholds::default();
+    let far: Vec<f64> = rows
+        .iter()
+        .filter(|r| fa.contains(&r.0) && r.1 >= th.collision + 0.1)
+        .map(|r| r.0)
+        .collect();
+    assert!(
+        far.is_empty() && fa.len() <= rows.len() / 2,
+        "kinematic false alarms at t = {fa:?}, 0.1 m or more above the threshold at {far:?}"
     );
 }

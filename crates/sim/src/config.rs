@@ -207,7 +207,8 @@ pub struct TruckConfig {
 pub struct LidarConfig {
     /// Optical centre in the base frame `B` (`T_BL` translation), m.
     pub position: [f64; 3],
-    /// Mount attitude (roll, pitch, yaw) of `L` in `B`, rad; `R_BL = Rz(yaw) Ry(-pitch) Rx(roll)`.
+    /// Mount attitude (roll, pitch, yaw) of `L` in `B`, rad; `R_BL = Rz(yaw) Ry(pitch) Rx(roll)`
+    /// (positive pitch tips the optical axis down), as `[lidar_mount] rpy` in `machine.toml`.
     pub rpy: [f64; 3],
     /// Horizontal field of view, degrees, centred on the optical axis.
     pub azimuth_fov_deg: f64,

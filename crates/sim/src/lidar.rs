@@ -12,7 +12,7 @@
 //! time stamp in microseconds, so a scan does not depend on which scans were generated before it
 //! nor on how rayon schedules the rows.
 
-use nalgebra::{Isometry3, Point3, Translation3, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use parry3d_f64::shape::TriMesh;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -20,7 +20,6 @@ use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 
 use crate::config::LidarConfig;
-use crate::lhd::attitude;
 use crate::noise::hash;
 
 mod grid;
@@ -42,6 +41,14 @@ pub enum Hit {
     Bucket,
     /// A spurious return from airborne dust.
     Dust,
+}
+
+/// `R_BL` of a mount given as `[roll, pitch, yaw]`: `Rz(yaw) * Ry(pitch) * Rx(roll)`, the
+/// URDF / ROS convention, the same as the detectors' machine model (`[lidar_mount] rpy` in
+/// `config/machine.toml`), so one calibration is written the same in both files. A positive
+/// pitch tips the optical axis down (unlike the machine's attitude, where pitch is nose up).
+pub fn mount_rotation(rpy: [f64; 3]) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2])
 }
 
 /// Nearest intersection of a ray (`origin + t dir`, `t` in `[0, max_toi)`) with a triangle mesh,
@@ -216,7 +223,7 @@ impl Lidar {
         let p = config.position;
         let mount = Isometry3::from_parts(
             Translation3::new(p[0], p[1], p[2]),
-            attitude(config.rpy[2], config.rpy[1], config.rpy[0]),
+            mount_rotation(config.rpy),
         );
         let grid = grid::Grid::new(
             n_az,
@@ -449,5 +456,26 @@ impl Lidar {
             frame.no_return += n;
         }
         frame
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mount_rotation_is_yaw_then_pitch_then_roll_with_pitch_tipping_the_axis_down() {
+        let x = Vector3::x();
+        // Pitch alone tips the optical axis down, yaw alone turns it left.
+        assert!((mount_rotation([0.0, 0.2, 0.0]) * x).z < -0.19);
+        assert!((mount_rotation([0.0, 0.0, 0.2]) * x).y > 0.19);
+        // Roll alone raises the left (y) axis: a right-handed turn about x.
+        assert!((mount_rotation([0.2, 0.0, 0.0]) * Vector3::y()).z > 0.19);
+        // The order: Rz(yaw) * Ry(pitch) * Rx(roll).
+        let (r, p, y) = (0.1, -0.25, 0.7);
+        let composed = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), y)
+            * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), p)
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), r);
+        assert!(mount_rotation([r, p, y]).angle_to(&composed) < 1e-12);
     }
 }
