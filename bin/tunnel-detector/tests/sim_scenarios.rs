@@ -120,32 +120,37 @@ fn misses_and_false_alarms(
     (miss, false_alarm)
 }
 
+/// The kinematic mode on a wall scenario: no miss, and false alarms only near the threshold.
+fn assert_kinematic_judges_the_wall(name: &str, rows: &[Row]) {
+    let (miss, fa) = misses_and_false_alarms(rows, |r| &r.4);
+    eprintln!("{name}: kinematic misses at {miss:?}, false alarms at {fa:?}");
+    assert!(
+        miss.is_empty(),
+        "{name}: kinematic mode missed at t = {miss:?}"
+    );
+    // The wall beside the bucket is hidden from the LiDAR, and the rock continued into that
+    // shadow is read conservatively (its margin grows with the wall's roughness and how far it
+    // is carried): some of the 41 judged frames (truth 0.22 m) go to COLLISION (6 of wall_left,
+    // 11 of wall_right, 7 of wall_left with the tilted mount, on 2026-12-21), but never where
+    // the truth is 0.1 m or more above the threshold. lhd-eval measures the false-alarm rate over the whole suite.
+    let th = lhd_detection::Thresholds::default();
+    let far: Vec<f64> = rows
+        .iter()
+        .filter(|r| fa.contains(&r.0) && r.1 >= th.collision + 0.1)
+        .map(|r| r.0)
+        .collect();
+    assert!(
+        far.is_empty() && fa.len() <= rows.len() / 2,
+        "{name}: kinematic false alarms at t = {fa:?}, 0.1 m or more above the threshold at {far:?}"
+    );
+}
+
 #[test]
 fn paper_scenarios_one_and_three_walls_are_judged_frame_by_frame() {
     for name in ["wall_left", "wall_right"] {
         let rows = run(name, 5);
         report(name, &rows);
-        let (miss, fa) = misses_and_false_alarms(&rows, |r| &r.4);
-        eprintln!("{name}: kinematic misses at {miss:?}, false alarms at {fa:?}");
-        assert!(
-            miss.is_empty(),
-            "{name}: kinematic mode missed at t = {miss:?}"
-        );
-        // The wall beside the bucket is hidden from the LiDAR, and the rock continued into
-        // that shadow is read conservatively (its margin grows with the wall's roughness and
-        // how far it is carried): some of the 41 judged frames (truth 0.22 m) go to COLLISION
-        // (6 and 12 with the shipped settings), but never where the truth is 0.1 m or more
-        // above the threshold. lhd-eval measures the false-alarm rate over the whole suite.
-        let th = lhd_detection::Thresholds::default();
-        let far: Vec<f64> = rows
-            .iter()
-            .filter(|r| fa.contains(&r.0) && r.1 >= th.collision + 0.1)
-            .map(|r| r.0)
-            .collect();
-        assert!(
-            far.is_empty() && fa.len() <= rows.len() / 2,
-            "{name}: kinematic false alarms at t = {fa:?}, 0.1 m or more above the threshold at {far:?}"
-        );
+        assert_kinematic_judges_the_wall(name, &rows);
         let (miss, fa) = misses_and_false_alarms(&rows, |r| &r.3);
         eprintln!("{name}: paper misses at {miss:?}, false alarms at {fa:?}");
     }
@@ -244,17 +249,5 @@ fn a_tilted_lidar_mount_means_the_same_to_the_simulator_and_the_machine_model() 
             r.4.fault
         );
     }
-    let (miss, fa) = misses_and_false_alarms(&rows, |r| &r.4);
-    assert!(miss.is_empty(), "kinematic mode missed at t = {miss:?}");
-    // As with the level mount (above): false alarms only near the threshold, at most half.
-    let th = lhd_detection::Thresholds::default();
-    let far: Vec<f64> = rows
-        .iter()
-        .filter(|r| fa.contains(&r.0) && r.1 >= th.collision + 0.1)
-        .map(|r| r.0)
-        .collect();
-    assert!(
-        far.is_empty() && fa.len() <= rows.len() / 2,
-        "kinematic false alarms at t = {fa:?}, 0.1 m or more above the threshold at {far:?}"
-    );
+    assert_kinematic_judges_the_wall("wall_left, tilted mount", &rows);
 }
