@@ -82,15 +82,11 @@ pub struct Process {
     #[serde(default)]
     pub start_delay_s: f64,
     /// Add `--lcm-url URL` to the arguments.
-    #[serde(default = "yes")]
+    #[serde(default = "lhd_app::config::yes")]
     pub pass_url: bool,
     /// Set to false to keep an entry in the file without starting it.
-    #[serde(default = "yes")]
+    #[serde(default = "lhd_app::config::yes")]
     pub enabled: bool,
-}
-
-fn yes() -> bool {
-    true
 }
 
 impl LaunchConfig {

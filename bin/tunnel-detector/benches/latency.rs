@@ -210,7 +210,7 @@ impl Procs {
 
     /// CPU time (user + system) and minor page faults of each running child, and of this
     /// bench (listener and pause monitor), so far.
-    fn cpu_times(&self) -> Vec<(String, Option<(Duration, u64)>)> {
+    fn usage(&self) -> Vec<(String, Option<(Duration, u64)>)> {
         self.0
             .iter()
             .map(|(n, c, _)| (n.clone(), proc_usage(c.id())))
@@ -256,8 +256,8 @@ fn stop_child(name: &str, c: &mut Child, log: &Path) {
     println!("{name}: killed after 5 s without exiting on SIGTERM");
 }
 
-/// CPU time (user + system) of a process so far, from `/proc/PID/stat` (None if unreadable).
-/// CPU time (user + system) and minor page faults of a process so far, from `/proc/PID/stat`.
+/// CPU time (user + system) and minor page faults of a process so far, from `/proc/PID/stat`
+/// (None if unreadable).
 fn proc_usage(pid: u32) -> Option<(Duration, u64)> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     // Fields after the command name (which is in parentheses and may contain spaces): state is
@@ -634,14 +634,14 @@ fn run(args: &Args) -> Result<(), String> {
         lcm.handle_timeout(Duration::from_millis(50))
             .map_err(|e| e.to_string())?;
         if cpu_from.is_none() && Instant::now() >= measure_from {
-            cpu_from = Some((Instant::now(), procs.cpu_times(), machine_cpu()));
+            cpu_from = Some((Instant::now(), procs.usage(), machine_cpu()));
         }
         if last_check.elapsed() > Duration::from_secs(1) {
             procs.check_running()?;
             last_check = Instant::now();
         }
     }
-    let cpu_to = (Instant::now(), procs.cpu_times(), machine_cpu());
+    let cpu_to = (Instant::now(), procs.usage(), machine_cpu());
     let load_end = load_average();
     // The publisher stops; the last frames' statuses may still come.
     procs.stop("lidar-publisher");

@@ -31,12 +31,8 @@ pub struct Timing {
     #[serde(default)]
     pub realtime_priority: u8,
     /// Keep freed heap memory for the next frame (glibc's tunables, see `lhd_app::memory`).
-    #[serde(default = "yes")]
+    #[serde(default = "lhd_app::config::yes")]
     pub retain_heap: bool,
-}
-
-fn yes() -> bool {
-    true
 }
 
 /// Optional outputs.

@@ -7,6 +7,11 @@ use anyhow::{Context, Result, bail};
 use serde::de::DeserializeOwned;
 use std::path::{Path, PathBuf};
 
+/// `true`, for `#[serde(default = "lhd_app::config::yes")]` on keys that default to true.
+pub fn yes() -> bool {
+    true
+}
+
 /// Where a default configuration file is looked for, in order: `$LHD_CONFIG_DIR`, `./config`,
 /// and the `config/` folder of the source tree this crate was built in.
 pub fn search_dirs() -> Vec<PathBuf> {
