@@ -4,6 +4,8 @@
 //! Nothing here knows LCM, files or clocks: callers pass time stamps in.
 #![warn(missing_docs)]
 
+pub mod angles;
+pub mod fault;
 pub mod shadow;
 pub mod state;
 pub mod truck;

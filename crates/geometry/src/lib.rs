@@ -7,6 +7,8 @@
 //!   signed result (positive: largest separation found, a lower bound of the clearance;
 //!   negative: smallest overlap, the penetration depth, with its axis).
 //! - [`exact`]: exact signed distances and closest points with parry (GJK / EPA).
+//! - [`TriangulatedHull`]: exact point-to-convex-hull distances and projections, prepared once
+//!   for many points (parry's `ConvexPolyhedron` queries, without their GJK iterations).
 //! - [`truck`]: the truck as named boxes (open-top bed walls, floor, tail, cab, chassis) or as
 //!   one naive solid box.
 //!
@@ -14,10 +16,12 @@
 #![warn(missing_docs)]
 
 pub mod exact;
+mod hull;
 mod obb;
 mod sat;
 pub mod truck;
 
+pub use hull::TriangulatedHull;
 pub use obb::{AabbConfig, Containment, Obb};
 pub use sat::{
     EDGE_PARALLEL_TOLERANCE, SatAxis, SatFrame, SatResult, sat_obb_obb, sat_obb_obb_with_tolerance,
