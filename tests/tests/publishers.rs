@@ -347,14 +347,42 @@ fn offline_logs_hold_the_library_frames_and_samples() {
         );
         assert_eq!(m.boom_status, Inclination::STATUS_OK);
     }
+    // The truck in the world, and the LHD's own pose at every angle sample's instant (both
+    // published before the sample): together they place the truck in the moving base frame.
+    let mut lhd_poses = 0;
     for e in ev.iter().filter(|e| e.channel == "TRUCK_POSE") {
         let m = TruckPose::decode(&e.data).unwrap();
-        let p = sim.truck_pose_in_base(tl.scenario_time(m.utime));
+        assert_eq!(m.frame, TruckPose::FRAME_WORLD);
+        let p = sim.truck_in_world(tl.scenario_time(m.utime));
         assert_eq!(
             m.position,
             [p.translation.x, p.translation.y, p.translation.z]
         );
     }
+    for (i, e) in ev
+        .iter()
+        .enumerate()
+        .filter(|(_, e)| e.channel == "LHD_POSE")
+    {
+        let m = lhd_msgs::LhdPose::decode(&e.data).unwrap();
+        let p = sim.state_at(tl.scenario_time(m.utime)).base_pose();
+        assert_eq!(
+            m.position,
+            [p.translation.x, p.translation.y, p.translation.z]
+        );
+        // The truck's pose (when due) comes between the LHD's pose and the sample.
+        let next = ev[i + 1..]
+            .iter()
+            .find(|e| e.channel != "TRUCK_POSE")
+            .unwrap();
+        assert_eq!(next.channel, "LHD_ANGLES");
+        assert_eq!(Inclination::decode(&next.data).unwrap().utime, m.utime);
+        lhd_poses += 1;
+    }
+    assert_eq!(
+        lhd_poses,
+        ev.iter().filter(|e| e.channel == "LHD_ANGLES").count()
+    );
 }
 
 fn write_scans(dir: &Path) -> Vec<Vec<[f32; 3]>> {

@@ -1,7 +1,7 @@
 //! `realtime_priority`: both detectors run every one of their threads under SCHED_FIFO at the
 //! configured priority (CI runs as root), or, without the permission, stop at once with an error
 //! that names the key and how to grant it; a priority out of range is refused at start.
-//! `timing.retain_heap`: the tunnel detector runs with glibc's tunables that keep its freed heap
+//! `program.retain_heap`: the tunnel detector runs with glibc's tunables that keep its freed heap
 //! memory for the next frame, unless told not to.
 
 mod log_util;
@@ -78,7 +78,7 @@ fn detectors_run_every_thread_under_sched_fifo() {
     check(
         "tunnel-detector",
         "HEARTBEAT_TUNNEL_DETECTOR",
-        "timing.realtime_priority",
+        "program.realtime_priority",
         &["tunnel.mode=paper"],
         5,
     );
@@ -94,7 +94,7 @@ fn detectors_run_every_thread_under_sched_fifo() {
 #[test]
 fn a_priority_above_99_is_refused_at_start() {
     for (program, key) in [
-        ("tunnel-detector", "timing.realtime_priority"),
+        ("tunnel-detector", "program.realtime_priority"),
         ("truck-detector", "program.realtime_priority"),
     ] {
         let out = Command::new(lhd_system_tests::bin(program))
@@ -129,7 +129,7 @@ fn tunnel_detector_keeps_its_heap_memory_unless_told_not_to() {
         let mut cmd = Command::new(lhd_system_tests::bin("tunnel-detector"));
         cmd.arg("--lcm-url").arg(&url);
         cmd.args(["--set", "tunnel.mode=paper"]);
-        cmd.args(["--set", &format!("timing.retain_heap={retain}")]);
+        cmd.args(["--set", &format!("program.retain_heap={retain}")]);
         cmd.env_remove(lhd_app::memory::VAR);
         let mut p = Proc::spawn(&mut cmd, "tunnel-detector");
         let t = Instant::now();

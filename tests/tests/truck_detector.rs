@@ -107,6 +107,8 @@ fn truck_pose(seq: i64, wall_dz: f64, far: bool) -> TruckPose {
             [3.4 + 1.45, 2.85, 1.5 + wall_dz - 2.9]
         },
         orientation: [s, 0.0, 0.0, -s],
+        // In the base frame, and no LHD_POSE: the detector takes it as the LHD standing still.
+        frame: TruckPose::FRAME_BASE,
         status: TruckPose::STATUS_OK,
     }
 }
@@ -159,7 +161,7 @@ fn wait_for(
 fn angles_in_statuses_out_and_stale_input_gives_fault() {
     let url = lcm::udpm::test_url();
     // 20 Hz angles: stale after 3 periods = 150 ms; truck pose stale after 3 x 0.1 s.
-    let det = Detector::start(&url, &["detector.angle_period_s=0.05"]);
+    let det = Detector::start(&url, &["timing.angle_period=0.05"]);
     let lcm = Lcm::new(Some(&url)).unwrap();
     let (got, _sub) = listen(&lcm);
     let hb_count = Rc::new(RefCell::new(0));
@@ -176,7 +178,10 @@ fn angles_in_statuses_out_and_stale_input_gives_fault() {
         m.state == CollisionStatus::FAULT
     });
     assert!(
-        got.borrow()[i].0.fault_reason.contains("no LHD_ANGLES"),
+        got.borrow()[i]
+            .0
+            .fault_reason
+            .contains("no inclination samples"),
         "{:?}",
         got.borrow()[i].0
     );
@@ -270,7 +275,8 @@ fn angles_in_statuses_out_and_stale_input_gives_fault() {
     assert!((m.clearance - (0.3 - 0.02)).abs() < 1e-6, "{m:?}");
 
     // Phase C: angles stop. FAULT must come once the last sample is older than three periods
-    // (150 ms), not before, and promptly after (watchdog every 5 ms; slack for a loaded host).
+    // (150 ms), not before, and promptly after: the watchdog wakes at the instant the sample goes
+    // stale (the slack is the host's scheduling: LCM's receive thread, this test's 5 ms pump).
     let last_sent = Instant::now();
     let from = got.borrow().len();
     let i = wait_for(&lcm, &got, from, Duration::from_secs(2), |m| {
@@ -278,14 +284,18 @@ fn angles_in_statuses_out_and_stale_input_gives_fault() {
     });
     let (m, at) = got.borrow()[i].clone();
     let waited = at.duration_since(last_sent);
-    assert!(m.fault_reason.contains("LHD_ANGLES stale"), "{m:?}");
+    assert!(
+        m.fault_reason
+            .starts_with("inclinations stale: 150 ms from the time judged, limit 150 ms"),
+        "{m:?}"
+    );
     assert!(m.clearance.is_nan() && m.sat_value.is_nan());
     assert!(
         waited >= Duration::from_millis(140),
         "FAULT too early: {waited:?}"
     );
     assert!(
-        waited <= Duration::from_millis(150 + 100),
+        waited <= Duration::from_millis(150 + 50),
         "FAULT too late: {waited:?}"
     );
     // ... and it keeps saying so while nothing arrives.
@@ -310,12 +320,12 @@ fn angles_in_statuses_out_and_stale_input_gives_fault() {
                 .iter()
                 .rev()
                 .take(3)
-                .any(|(m, _)| m.fault_reason.contains("TRUCK_POSE stale"))
+                .any(|(m, _)| m.fault_reason.contains("truck pose stale"))
         {
             stale_pose_seen = Some(pose_sent.elapsed());
         }
     }
-    let t = stale_pose_seen.expect("no TRUCK_POSE stale FAULT");
+    let t = stale_pose_seen.expect("no truck pose stale FAULT");
     // The pose was sent before phase C (over 0.45 s ago): stale immediately.
     assert!(t < Duration::from_millis(200), "{t:?}");
 
@@ -332,7 +342,7 @@ fn bad_input_is_fault_never_a_crash() {
     let det = Detector::start(
         &url,
         &[
-            r#"detector.truck_pose={ source = "fixed", position = [30.0, 0.0, 0.0], orientation = [1.0, 0.0, 0.0, 0.0] }"#,
+            r#"truck.truck_pose={ source = "fixed", position = [30.0, 0.0, 0.0], orientation = [1.0, 0.0, 0.0, 0.0] }"#,
         ],
     );
     let lcm = Lcm::new(Some(&url)).unwrap();
@@ -357,18 +367,37 @@ fn bad_input_is_fault_never_a_crash() {
     seq += 1;
     let ok = ask(angles(seq, 0.0, 0.0), &lcm);
     assert_eq!(ok.state, CollisionStatus::CLEAR, "fixed far truck: {ok:?}");
+    // Samples that cannot be used are rejected: no status, counted; the ones after are judged.
+    let rejected = |m: Inclination, lcm: &Lcm| {
+        let from = got.borrow().len();
+        let stamp = m.utime;
+        lcm.publish_msg("LHD_ANGLES", &m).unwrap();
+        pump(lcm, Duration::from_millis(150));
+        assert!(
+            got.borrow()[from..]
+                .iter()
+                .all(|(s, _)| s.source_utime != stamp),
+            "a status for the rejected sample at {stamp}"
+        );
+    };
     seq += 1;
     let mut m = angles(seq, 0.0, 0.0);
     m.boom_inclination = f64::NAN;
-    let v = ask(m, &lcm);
-    assert_eq!(v.state, CollisionStatus::FAULT);
-    assert!(v.fault_reason.contains("not finite"), "{v:?}");
+    rejected(m, &lcm);
+    seq += 1;
+    let mut m = angles(seq, 0.0, 0.0);
+    m.utime -= 10_000_000; // 10 s old
+    rejected(m, &lcm);
+    seq += 1;
+    let mut m = angles(seq, 0.0, 0.0);
+    m.utime += 10_000_000; // 10 s in the future
+    rejected(m, &lcm);
     seq += 1;
     let mut m = angles(seq, 0.0, 0.0);
     m.bucket_status = Inclination::STATUS_FAILED;
     let v = ask(m, &lcm);
     assert!(
-        v.state == CollisionStatus::FAULT && v.fault_reason.contains("FAILED"),
+        v.state == CollisionStatus::FAULT && v.fault_reason == "bucket inclinometer status FAILED",
         "{v:?}"
     );
     seq += 1;
@@ -377,20 +406,13 @@ fn bad_input_is_fault_never_a_crash() {
         v.state == CollisionStatus::FAULT && v.fault_reason.contains("boom"),
         "{v:?}"
     );
+    // Still alive and judging. (The lag compensation's rate estimate spans 0.1 s of samples:
+    // the 1.4 rad jump just before makes the next samples' compensated readings impossible,
+    // FAULT, for that long. After it, the reading is the sample's own.)
+    pump(&lcm, Duration::from_millis(150));
     seq += 1;
-    let mut m = angles(seq, 0.0, 0.0);
-    m.utime -= 10_000_000; // 10 s old
-    let v = ask(m, &lcm);
-    assert!(
-        v.state == CollisionStatus::FAULT && v.fault_reason.contains("stale"),
-        "{v:?}"
-    );
-    // Still alive and judging.
-    seq += 1;
-    assert_eq!(
-        ask(angles(seq, 0.0, 0.0), &lcm).state,
-        CollisionStatus::CLEAR
-    );
+    let v = ask(angles(seq, 0.0, 0.0), &lcm);
+    assert_eq!(v.state, CollisionStatus::CLEAR, "{v:?}");
     let (st, err) = det.interrupt();
     assert!(st.success(), "{err}");
 }
@@ -410,7 +432,7 @@ fn offline_log_mode_prints_one_json_line_per_sample() {
         let mut m = angles(k, 0.0, 0.0);
         m.utime = t;
         if k == n - 1 {
-            m.utime = t - 1_000_000; // stale by the log's clock
+            m.utime = t - 1_000_000; // stale by the log's clock: rejected
         }
         w.write(t, "LHD_ANGLES", &m.encode().unwrap()).unwrap();
     }
@@ -420,7 +442,7 @@ fn offline_log_mode_prints_one_json_line_per_sample() {
     let out = Command::new(lhd_system_tests::bin("truck-detector"))
         .arg("--config")
         .arg(config_dir().join("truck-detector.toml"))
-        .args(["--set", "detector.truck_pose_period_s=100.0", "--log"])
+        .args(["--set", "timing.truck_pose_period=100.0", "--log"])
         .arg(&path)
         .output()
         .unwrap();
@@ -434,18 +456,22 @@ fn offline_log_mode_prints_one_json_line_per_sample() {
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
         .collect();
-    assert_eq!(lines.len(), n as usize);
-    for l in &lines[..n as usize - 1] {
+    // The watchdog at the first sample's time, 20 ms after the truck pose (the log's clock), had
+    // no sample yet: FAULT. Then one line per admitted sample; the stale one is rejected and
+    // counted, the garbage too.
+    assert_eq!(lines.len(), n as usize, "{:?}", lines.last());
+    assert_eq!(lines[0]["state"], "FAULT");
+    assert_eq!(lines[0]["fault_reason"], "no inclination samples");
+    for l in &lines[1..] {
         assert_eq!(l["state"], "COLLISION", "{l}");
         assert_eq!(l["part"], "right_wall");
         assert!(l["clearance"].as_f64().unwrap() < 0.0);
     }
-    let last = &lines[n as usize - 1];
-    assert_eq!(last["state"], "FAULT");
-    assert!(last["clearance"].is_null());
-    assert!(last["fault_reason"].as_str().unwrap().contains("stale"));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("1 undecodable"), "{err}");
+    assert!(
+        err.contains(&format!("angles {} accepted, 2 rejected (0 future, 1 too old, 0 duplicate, 0 out of order, 0 invalid, 1 undecodable)", n - 1)),
+        "{err}"
+    );
 }
 
 #[test]
@@ -471,7 +497,7 @@ fn help_and_bad_configuration() {
         .arg(config_dir().join("truck-detector.toml"))
         .args([
             "--set",
-            "detector.colision_threshold=0.2",
+            "truck.colision_threshold=0.2",
             "--log",
             "/nonexistent",
         ])

@@ -127,7 +127,12 @@ fn frames_in_statuses_out_fault_on_silence_and_garbage_then_recovery() {
         "publication-to-status latency (debug build): median {:?}, max {:?}",
         latency[5], latency[9]
     );
-    let silent: Vec<_> = got.iter().filter(|(s, _)| s.source_utime == 0).collect();
+    // Silence FAULTs before the first frame (the detector says FAULT from its start until
+    // frames come) are not the ones measured here: those after the last frame are.
+    let silent: Vec<_> = got
+        .iter()
+        .filter(|(s, at)| s.source_utime == 0 && *at >= last_frame)
+        .collect();
     assert!(!silent.is_empty(), "no FAULT while the LiDAR was silent");
     let first = silent[0];
     assert_eq!(first.0.state, CollisionStatus::FAULT);
@@ -171,7 +176,7 @@ fn frames_in_statuses_out_fault_on_silence_and_garbage_then_recovery() {
     std::thread::sleep(Duration::from_millis(1200));
     let beats = heartbeats(&hb);
     let last = beats.last().expect("heartbeats");
-    assert_eq!(counter(last, "undecodable_frames"), Some(1), "{last:?}");
+    assert_eq!(counter(last, "clouds_undecodable"), Some(1), "{last:?}");
     assert_eq!(counter(last, "frames"), Some(11));
     assert!(last.dropped >= 1);
 
@@ -254,7 +259,11 @@ fn offline_log_gives_json_lines_and_ply_dumps() {
         .collect();
     assert!(roles.contains(&1) && roles.contains(&2));
     assert!(ply.contains("property int label") && ply.contains("property uchar role"));
-    assert!(stderr(&out).contains("3 frames judged"), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("4 statuses (3 frames, 1 FAULT)"),
+        "{}",
+        stderr(&out)
+    );
 }
 
 /// Kinematic mode over multicast: a simulated frame (`wall_left` at t = 0, truth 0.228 m) with

@@ -1,13 +1,17 @@
 //! `angle-publisher`: the simulated inclinometers (`inclination_t` on `LHD_ANGLES`, 50 Hz by
-//! default), the truck's pose in the LHD base frame (`truck_pose_t` on `TRUCK_POSE`) and the
-//! simulator's ground truth (`sim_truth_t` on `SIM_TRUTH`), both at `publishers.truth_rate_hz`.
+//! default) with the LHD's own pose in the world at the same instants (`lhd_pose_t` on
+//! `LHD_POSE`, the machine's localisation), the truck's pose in the world (`truck_pose_t` on
+//! `TRUCK_POSE`) and the simulator's ground truth (`sim_truth_t` on `SIM_TRUTH`), both at
+//! `publishers.truth_rate_hz`. The messages are built by `lhd_sim_wire::messages`, which the
+//! evaluation's feed uses too.
 //!
 //! It shares the time model of `lidar-publisher` (see `sim_setup.rs`): started separately, the two
 //! put the machine in the same state at the same instant. `--out FILE` writes the messages into
 //! an LCM log instead, faster than real time.
 //!
 //! Live, every message due at an instant is computed before the wait for that instant, and only
-//! published there (the angle sample first, then the truck pose and the truth): the truth (about
+//! published there (the LHD's pose and the truck's, then the angle sample, then the truth): the
+//! truth (about
 //! 1 ms) falls on the LiDAR's instants (both 10 Hz on one clock) and is computed right after the
 //! previous angle sample (20 ms earlier at 50 Hz), not after the angle sample sent at the frame's
 //! instant, when the detector starts on the frame.
@@ -24,9 +28,7 @@ use lhd_app::cli::CommonArgs;
 use lhd_app::heartbeat::{Health, Heartbeat};
 use lhd_app::rate::RateMeter;
 use lhd_app::shutdown::Shutdown;
-use lhd_msgs::channels::{LHD_ANGLES, SIM_TRUTH, TRUCK_POSE};
-use lhd_msgs::{Inclination, SimTruth, TruckPose};
-use lhd_sim::{InclinationSample, Simulation, quaternion_wxyz};
+use lhd_msgs::channels::{LHD_ANGLES, LHD_POSE, SIM_TRUTH, TRUCK_POSE};
 
 use crate::sim_setup::{LogOut, SimArgs, next_slot, sleep_until};
 
@@ -62,52 +64,8 @@ fn main() -> ExitCode {
     }
 }
 
-fn inclination_msg(s: &InclinationSample, utime: i64, seq: i64) -> Inclination {
-    Inclination {
-        utime,
-        seq,
-        boom_inclination: s.boom,
-        bucket_inclination: s.bucket,
-        chassis_pitch: s.pitch,
-        chassis_roll: s.roll,
-        boom_status: Inclination::STATUS_OK,
-        bucket_status: Inclination::STATUS_OK,
-        chassis_status: Inclination::STATUS_OK,
-    }
-}
-
-fn truck_msg(sim: &Simulation, t: f64, utime: i64, seq: i64) -> TruckPose {
-    let p = sim.truck_pose_in_base(t);
-    TruckPose {
-        utime,
-        seq,
-        position: [p.translation.x, p.translation.y, p.translation.z],
-        orientation: quaternion_wxyz(&p.rotation),
-        status: TruckPose::STATUS_OK,
-    }
-}
-
-fn truth_msg(sim: &Simulation, t: f64, utime: i64, seq: i64) -> SimTruth {
-    let tr = sim.truth(t);
-    let m = tr.machine;
-    SimTruth {
-        utime,
-        seq,
-        scenario: sim.scenario().name().to_string(),
-        boom_angle: m.q1,
-        bucket_angle: m.q2,
-        chassis_pitch: m.pitch,
-        chassis_roll: m.roll,
-        lhd_position: [m.x, m.y, 0.0],
-        lhd_yaw: m.yaw,
-        tooth_tip_base: tr.tooth_tip_base.coords.into(),
-        tooth_tip_world: tr.tooth_tip_world.coords.into(),
-        bucket_orientation: quaternion_wxyz(&tr.bucket_in_base.rotation),
-        tunnel_distance: tr.tunnel.distance,
-        truck_distance: tr.truck_clearance.distance,
-        truck_part: tr.truck_clearance.part,
-    }
-}
+use lhd_sim_wire::messages::{inclination as inclination_msg, lhd_pose as lhd_pose_msg};
+use lhd_sim_wire::messages::{truck_pose as truck_msg, truth as truth_msg};
 
 /// The two message streams, merged in time order: inclinometer samples and truth/truck poses.
 struct Streams {
@@ -225,6 +183,15 @@ fn offline(
         if stamp >= end {
             break;
         }
+        // The poses first (the LHD's, and the truck's when due), then the sample they place,
+        // then the truth: the truck detector judges the sample with both poses of its instant.
+        let t = setup.timeline.scenario_time(stamp);
+        if due.angle.is_some() {
+            log.write(stamp, LHD_POSE, &lhd_pose_msg(sim, t, stamp, seq_a))?;
+        }
+        if due.truth {
+            log.write(stamp, TRUCK_POSE, &truck_msg(sim, t, stamp, seq_t))?;
+        }
         if let Some(k) = due.angle {
             let s = sim.inclination_sample_on(&setup.timeline, k);
             log.write(stamp, LHD_ANGLES, &inclination_msg(&s, stamp, seq_a))?;
@@ -232,8 +199,6 @@ fn offline(
             pb.inc(1);
         }
         if due.truth {
-            let t = setup.timeline.scenario_time(stamp);
-            log.write(stamp, TRUCK_POSE, &truck_msg(sim, t, stamp, seq_t))?;
             if !cli.no_truth {
                 log.write(stamp, SIM_TRUTH, &truth_msg(sim, t, stamp, seq_t))?;
             }
@@ -290,9 +255,13 @@ fn live(cli: &Cli, setup: &sim_setup::Setup, truth_period: i64) -> Result<()> {
             break;
         }
         // Compute everything due at the instant first, then wait for it and only publish there.
-        let angle = due
-            .angle
-            .map(|k| inclination_msg(&sim.inclination_sample_on(&setup.timeline, k), stamp, seq_a));
+        let angle = due.angle.map(|k| {
+            let t = setup.timeline.scenario_time(stamp);
+            (
+                lhd_pose_msg(sim, t, stamp, seq_a),
+                inclination_msg(&sim.inclination_sample_on(&setup.timeline, k), stamp, seq_a),
+            )
+        });
         let poses = due.truth.then(|| {
             let t = setup.timeline.scenario_time(stamp);
             let truck = truck_msg(sim, t, stamp, seq_t);
@@ -302,7 +271,25 @@ fn live(cli: &Cli, setup: &sim_setup::Setup, truth_period: i64) -> Result<()> {
         if !sleep_until(stamp, &shutdown) {
             break;
         }
-        if let Some(msg) = angle {
+        // The poses first (the LHD's, and the truck's when due), then the sample they place,
+        // then the truth: the truck detector judges the sample with both poses of its instant.
+        if let Some((pose, _)) = &angle {
+            publish(
+                lcm.publish_msg(LHD_POSE, pose),
+                "LHD pose",
+                &mut hb,
+                &mut errors,
+            );
+        }
+        if let Some((truck, _)) = &poses {
+            publish(
+                lcm.publish_msg(TRUCK_POSE, truck),
+                "truck pose",
+                &mut hb,
+                &mut errors,
+            );
+        }
+        if let Some((_, msg)) = angle {
             publish(
                 lcm.publish_msg(LHD_ANGLES, &msg),
                 "angle sample",
@@ -312,13 +299,7 @@ fn live(cli: &Cli, setup: &sim_setup::Setup, truth_period: i64) -> Result<()> {
             rate.tick();
             seq_a += 1;
         }
-        if let Some((truck, truth)) = poses {
-            publish(
-                lcm.publish_msg(TRUCK_POSE, &truck),
-                "truck pose",
-                &mut hb,
-                &mut errors,
-            );
+        if let Some((_, truth)) = poses {
             if let Some(truth) = truth {
                 publish(
                     lcm.publish_msg(SIM_TRUTH, &truth),

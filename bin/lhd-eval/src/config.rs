@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 pub struct EvalConfig {
     pub files: Files,
     pub run: RunConfig,
+    pub transport: lhd_sim_wire::Transport,
     pub variants: Vec<VariantConfig>,
     pub sensor_profiles: std::collections::BTreeMap<String, Vec<String>>,
     pub plots: PlotConfig,
@@ -19,7 +20,6 @@ pub struct EvalConfig {
 #[serde(deny_unknown_fields)]
 pub struct Files {
     pub sim: PathBuf,
-    pub machine: PathBuf,
     pub tunnel_detector: PathBuf,
     pub truck_detector: PathBuf,
     pub suite: PathBuf,
@@ -30,8 +30,7 @@ pub struct Files {
 pub struct RunConfig {
     pub seed: u64,
     pub threads: usize,
-    pub frame_stride: usize,
-    pub angle_max_age: f64,
+    pub start_utime: i64,
     pub error_below: f64,
     pub moving_speed: f64,
 }
@@ -77,12 +76,10 @@ pub struct PlotConfig {
 impl EvalConfig {
     pub fn validate(&self) -> Result<()> {
         let r = &self.run;
-        if r.frame_stride == 0 {
-            bail!("run.frame_stride must be at least 1");
+        if r.start_utime <= 0 {
+            bail!("run.start_utime must be a clock time in microseconds since the Unix epoch");
         }
-        if !(r.angle_max_age.is_finite() && r.angle_max_age > 0.0) {
-            bail!("run.angle_max_age must be a positive time in seconds");
-        }
+        self.transport.validate()?;
         if !(r.error_below.is_finite() && r.error_below > 0.0) {
             bail!("run.error_below must be a positive distance");
         }
@@ -162,15 +159,15 @@ impl Overrides {
     }
 }
 
-/// The text of every configuration file, read once; each run or variant parses it with its own
-/// overrides.
+/// The files a run reads: the simulator's text (read once; each run parses it with its own
+/// overrides) and the two detector files (loaded per variant by the programs' own loader, with
+/// the machine description each names).
 #[derive(Debug, Clone)]
 pub struct Sources {
     pub dir: PathBuf,
     pub sim: (PathBuf, String),
-    pub machine: (PathBuf, String),
-    pub tunnel: Option<(PathBuf, String)>,
-    pub truck: Option<(PathBuf, String)>,
+    pub tunnel: PathBuf,
+    pub truck: PathBuf,
 }
 
 fn read(path: &Path) -> Result<String> {
@@ -191,25 +188,10 @@ impl Sources {
             }
         };
         let sim = p(&files.sim);
-        let machine = p(&files.machine);
-        let tunnel = p(&files.tunnel_detector);
-        let truck = p(&files.truck_detector);
-        let opt = |path: PathBuf| -> Result<Option<(PathBuf, String)>> {
-            if path.is_file() {
-                Ok(Some((path.clone(), read(&path)?)))
-            } else {
-                tracing::warn!(
-                    "{} not found: using built-in detector defaults",
-                    path.display()
-                );
-                Ok(None)
-            }
-        };
         Ok(Sources {
             sim: (sim.clone(), read(&sim)?),
-            machine: (machine.clone(), read(&machine)?),
-            tunnel: opt(tunnel)?,
-            truck: opt(truck)?,
+            tunnel: p(&files.tunnel_detector),
+            truck: p(&files.truck_detector),
             dir,
         })
     }
@@ -220,24 +202,5 @@ impl Sources {
         } else {
             self.dir.join(&files.suite)
         }
-    }
-}
-
-/// Parses TOML text into a table with overrides applied.
-pub fn table(text: &str, source: &str, overrides: &[String]) -> Result<toml::Table> {
-    lhd_app::config::load_str::<toml::Table>(text, source, overrides)
-}
-
-/// Deserialises one section (`key`) of a table.
-pub fn section<T: serde::de::DeserializeOwned>(
-    t: &toml::Table,
-    key: &str,
-    source: &str,
-) -> Result<Option<T>> {
-    match t.get(key) {
-        None => Ok(None),
-        Some(v) => T::deserialize(v.clone())
-            .map(Some)
-            .map_err(|e| anyhow::anyhow!("{source} [{key}]: {}", e.to_string().trim_end())),
     }
 }

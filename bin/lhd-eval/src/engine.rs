@@ -1,76 +1,41 @@
-//! One run: the simulator and every detector variant in-process, frame by frame, against truth.
+//! One run: the simulated publishers' messages, as a detector receives them (stamped on the
+//! publishers' time grid, delayed, jittered and lost as `[transport]` says), through every
+//! variant's detector drivers (the programs' own code path: decode, session, status), scored
+//! against the simulator's truth at each status's source instant.
 
-use anyhow::{Context, Result, anyhow};
-use lhd_detection::truck::{
-    AngleSample as TruckAngles, SensorStatus, TruckDetector, TruckDetectorConfig, TruckPoseSample,
-};
-use lhd_detection::tunnel::{
-    AngleHistory, AngleSample, BucketPose, FaultReason, MachineModel, Mode, TunnelConfig,
-    TunnelDetector,
-};
-use lhd_detection::{Freshness, State, Thresholds};
-use lhd_geometry::truck::{TruckConfig, TruckModelKind};
-use lhd_kinematics::{
-    Inclinations, LagCompensator, LagConfig, LidarMountConfig, NamedBoxConfig, WorkingDevice,
-    WorkingDeviceConfig,
-};
-use lhd_sim::{InclinationSample, Scenario, SimConfig, Simulation};
+use std::collections::HashMap;
 use std::time::Instant;
 
-use crate::config::{Detector, EvalConfig, Overrides, Sources, section, table};
+use anyhow::{Context, Result, anyhow};
+use lhd_app::detectors::{
+    DetectorConfig, TruckDriver, TruckFile, TunnelDriver, TunnelFile, TunnelJudged, load_detector,
+};
+use lhd_detection::tunnel::Mode;
+use lhd_detection::{State, Thresholds};
+use lhd_geometry::truck::TruckModelKind;
+use lhd_sim::{Scenario, SimConfig, Simulation, Timeline};
+use lhd_sim_wire::{Feed, Streams};
+
+use crate::config::{Detector, EvalConfig, Overrides, Sources};
 use crate::suite::RunSpec;
 
-/// `TunnelConfig::default()` as TOML: used only when `config/tunnel-detector.toml` is missing.
-/// The truck detector's defaults as TOML: used only when `config/truck-detector.toml` is missing.
-const TRUCK_DEFAULTS: &str = r#"
-[detector]
-collision_threshold = 0.15
-warning_distance = 0.5
-angle_period_s = 0.02
-truck_pose_period_s = 0.1
-stale_periods = 3.0
-bucket_box = "exact"
-accept_degraded_sensors = false
-accept_uncertain_truck_pose = false
-truck_pose = { source = "topic" }
-"#;
-
-const TUNNEL_DEFAULTS: &str = r#"
-[tunnel]
-mode = "kinematic"
-max_range = 7.0
-voxel_leaf = 0.1
-min_points = 200
-dbscan = { eps = 0.11, min_pts = 4 }
-thresholds = { collision = 0.15, warning = 0.5 }
-distance = { refine = true, refine_below = 1.0, margin = 0.0 }
-kinematic = { bucket_margin = 0.05, machine_margin = 0.1, min_bucket_voxels = 10, min_environment_cluster = 1 }
-"#;
-
-/// The tunnel detector of one variant, with the machine model its kinematic mode needs.
-#[derive(Debug, Clone)]
-pub struct TunnelJudge {
-    pub det: TunnelDetector,
-    pub model: MachineModel,
-}
-
-/// The truck detector of one variant (crate lhd-detection's `TruckDetector`).
-#[derive(Debug, Clone)]
-pub struct TruckJudge {
-    pub det: TruckDetector,
-    pub kind: TruckModelKind,
-}
-
-/// A detector configuration judged on the shared simulated data.
+/// A detector configuration judged on the shared simulated data: the detector files as the
+/// programs load them, with the variant's overrides.
 #[derive(Debug, Clone)]
 pub struct Variant {
     pub name: String,
-    pub tunnel: Option<TunnelJudge>,
-    pub truck: Option<TruckJudge>,
+    pub tunnel: Option<DetectorConfig<TunnelFile>>,
+    pub truck: Option<DetectorConfig<TruckFile>>,
     /// Short description of the settings that differ (for tables).
     pub label: String,
-    /// The inclinometer lag compensation of the variant's machine description.
-    pub lag: LagConfig,
+}
+
+/// `FILE:KEY=VALUE` overrides of a detector file and the machine description, as `--set`.
+fn sets(own: &[String], machine: &[String]) -> Vec<String> {
+    own.iter()
+        .cloned()
+        .chain(machine.iter().map(|m| format!("machine.{m}")))
+        .collect()
 }
 
 impl Variant {
@@ -80,94 +45,43 @@ impl Variant {
         o: &Overrides,
         src: &Sources,
     ) -> Result<Variant> {
-        let mname = src.machine.0.display().to_string();
-        let machine = table(&src.machine.1, &mname, &o.machine)?;
-        let wd: WorkingDeviceConfig = section(&machine, "working_device", &mname)?
-            .ok_or_else(|| anyhow!("{mname} has no [working_device]"))?;
-        let device = WorkingDevice::new(wd).with_context(|| format!("{mname} [working_device]"))?;
-        let lag: LagConfig = section(&machine, "inclinometer_lag", &mname)?.unwrap_or_default();
-        LagCompensator::new(lag).with_context(|| format!("{mname} [inclinometer_lag]"))?;
-
         let tunnel = if detectors.contains(&Detector::Tunnel) {
-            let (tname, ttext) = match &src.tunnel {
-                Some((p, t)) => (p.display().to_string(), t.as_str()),
-                None => ("built-in tunnel defaults".to_string(), TUNNEL_DEFAULTS),
-            };
-            let t = table(ttext, &tname, &o.tunnel)?;
-            let tc: TunnelConfig =
-                section(&t, "tunnel", &tname)?.ok_or_else(|| anyhow!("{tname} has no [tunnel]"))?;
-            let det = TunnelDetector::new(tc).with_context(|| format!("{tname} [tunnel]"))?;
-            let mount: LidarMountConfig = section(&machine, "lidar_mount", &mname)?
-                .ok_or_else(|| anyhow!("{mname} has no [lidar_mount]"))?;
-            let boxes: Vec<NamedBoxConfig> =
-                section(&machine, "chassis", &mname)?.unwrap_or_default();
-            let chassis = boxes
-                .iter()
-                .map(|b| b.obb())
-                .collect::<Result<Vec<_>, _>>()
-                .with_context(|| format!("{mname} [[chassis]]"))?;
-            Some(TunnelJudge {
-                det,
-                model: MachineModel {
-                    device: device.clone(),
-                    t_bl: mount
-                        .t_bl()
-                        .with_context(|| format!("{mname} [lidar_mount]"))?,
-                    chassis,
-                },
-            })
+            Some(
+                load_detector::<TunnelFile>(&src.tunnel, &sets(&o.tunnel, &o.machine), None)
+                    .with_context(|| format!("{}", src.tunnel.display()))?,
+            )
         } else {
             None
         };
-
         let truck = if detectors.contains(&Detector::Truck) {
-            let tc: TruckConfig = section(&machine, "truck", &mname)?
-                .ok_or_else(|| anyhow!("{mname} has no [truck]"))?;
-            let (tname, ttext) = match &src.truck {
-                Some((p, t)) => (p.display().to_string(), t.as_str()),
-                None => (
-                    "built-in truck detector defaults".to_string(),
-                    TRUCK_DEFAULTS,
-                ),
-            };
-            let t = table(ttext, &tname, &o.truck)?;
-            let dc: TruckDetectorConfig = section(&t, "detector", &tname)?
-                .ok_or_else(|| anyhow!("{tname} has no [detector]"))?;
-            let wd: WorkingDeviceConfig = section(&machine, "working_device", &mname)?
-                .ok_or_else(|| anyhow!("{mname} has no [working_device]"))?;
-            Some(TruckJudge {
-                det: TruckDetector::new(dc, wd, &tc)
-                    .with_context(|| format!("{tname} [detector] with {mname}"))?,
-                kind: tc.model,
-            })
+            Some(
+                load_detector::<TruckFile>(&src.truck, &sets(&o.truck, &o.machine), None)
+                    .with_context(|| format!("{}", src.truck.display()))?,
+            )
         } else {
             None
         };
-        let label = {
-            let mut parts = Vec::new();
-            if let Some(t) = &tunnel {
-                parts.push(
-                    match t.det.config().mode {
-                        Mode::Paper => "paper",
-                        Mode::Kinematic => "kinematic",
-                    }
-                    .to_string(),
-                );
-            }
-            if let Some(t) = &truck {
-                parts.push(match t.kind {
-                    TruckModelKind::Parts => "open-top".to_string(),
-                    TruckModelKind::Naive => "naive box".to_string(),
-                });
-            }
-            parts.join(", ")
-        };
+        let mut parts = Vec::new();
+        if let Some(t) = &tunnel {
+            parts.push(
+                match t.file.tunnel.mode {
+                    Mode::Paper => "paper",
+                    Mode::Kinematic => "kinematic",
+                }
+                .to_string(),
+            );
+        }
+        if let Some(t) = &truck {
+            parts.push(match t.machine.truck.model {
+                TruckModelKind::Parts => "open-top".to_string(),
+                TruckModelKind::Naive => "naive box".to_string(),
+            });
+        }
         Ok(Variant {
             name: name.to_string(),
             tunnel,
             truck,
-            label,
-            lag,
+            label: parts.join(", "),
         })
     }
 }
@@ -175,7 +89,7 @@ impl Variant {
 /// One judged input.
 #[derive(Debug, Clone)]
 pub struct FrameRec {
-    /// Scenario time, s.
+    /// Scenario time of the input judged (of the decision, for a FAULT about no input), s.
     pub t: f64,
     /// True clearance, m.
     pub truth: f64,
@@ -214,19 +128,6 @@ pub struct RunOut {
     pub wall_s: f64,
 }
 
-fn to_incl(s: &InclinationSample) -> Inclinations {
-    Inclinations {
-        boom: s.boom,
-        bucket: s.bucket,
-        chassis_pitch: s.pitch,
-        chassis_roll: s.roll,
-    }
-}
-
-fn us(t: f64) -> i64 {
-    (t * 1e6).round() as i64
-}
-
 /// Builds the simulation of a run.
 pub fn simulation(spec: &RunSpec, src: &Sources, extra_sim: &[String]) -> Result<Simulation> {
     let mut set = spec.sim_set.clone();
@@ -245,6 +146,142 @@ pub struct Work {
     pub tooth: bool,
 }
 
+/// The run's clock: scenario time 0 at `run.start_utime`, played once.
+fn timeline(sim: &Simulation, cfg: &EvalConfig) -> Timeline {
+    Timeline::new(cfg.run.start_utime, sim.duration(), false)
+}
+
+fn truth_period_us(sim: &Simulation) -> i64 {
+    let hz = sim
+        .config()
+        .publishers
+        .as_ref()
+        .map_or(10.0, |p| p.truth_rate_hz);
+    (1e6 / hz).round() as i64
+}
+
+/// The drivers of every variant and what they said.
+struct Judges {
+    tunnel: Vec<(usize, TunnelDriver, Vec<TunnelJudged>)>,
+    truck: Vec<(usize, TruckDriver, Vec<lhd_app::detectors::TruckJudged>)>,
+}
+
+impl Judges {
+    fn new(variants: &[Variant], work: Work) -> Result<Judges> {
+        let mut j = Judges {
+            tunnel: Vec::new(),
+            truck: Vec::new(),
+        };
+        for (i, v) in variants.iter().enumerate() {
+            if work.tunnel
+                && let Some(t) = &v.tunnel
+            {
+                j.tunnel
+                    .push((i, TunnelDriver::new(&t.file, &t.machine)?, Vec::new()));
+            }
+            if (work.truck || work.tooth)
+                && let Some(t) = &v.truck
+            {
+                j.truck
+                    .push((i, TruckDriver::new(&t.file, &t.machine)?, Vec::new()));
+            }
+        }
+        Ok(j)
+    }
+
+    /// Every watchdog due before `now`, then the message.
+    fn feed(&mut self, channel: &str, data: &[u8], now: i64) {
+        for (_, d, out) in &mut self.tunnel {
+            while let Some(t) = d.next_deadline()
+                && t <= now
+            {
+                let v = d.poll(t);
+                let stuck = v.is_empty() && d.next_deadline() == Some(t);
+                out.extend(v);
+                if stuck {
+                    break;
+                }
+            }
+            out.extend(d.message(channel, data, now));
+        }
+        for (_, d, out) in &mut self.truck {
+            while let Some(t) = d.next_deadline()
+                && t <= now
+            {
+                let v = d.poll(t);
+                let stuck = v.is_none() && d.next_deadline() == Some(t);
+                out.extend(v);
+                if stuck {
+                    break;
+                }
+            }
+            out.extend(d.message(channel, data, now));
+        }
+    }
+
+    fn finish(&mut self, now: i64) {
+        for (_, d, out) in &mut self.tunnel {
+            out.extend(d.flush(now));
+        }
+    }
+}
+
+/// What one variant's drivers said over a run.
+#[derive(Debug, Default)]
+pub struct Judged {
+    pub tunnel: Vec<TunnelJudged>,
+    pub truck: Vec<lhd_app::detectors::TruckJudged>,
+}
+
+/// The run fed to one variant's drivers, the feed's first stamp at `first` (the scenario's
+/// first state held before `run.start_utime`).
+pub fn judged(
+    sim: &Simulation,
+    cfg: &EvalConfig,
+    variant: &Variant,
+    work: Work,
+    first: i64,
+) -> Result<Judged> {
+    let mut judges = Judges::new(std::slice::from_ref(variant), work)?;
+    let work = Work {
+        tunnel: !judges.tunnel.is_empty(),
+        ..work
+    };
+    let mut last = first;
+    for ev in feed(sim, cfg, work, None)?.starting_at(first) {
+        last = ev.arrival;
+        judges.feed(ev.channel, &ev.data, ev.arrival);
+    }
+    judges.finish(last);
+    Ok(Judged {
+        tunnel: judges.tunnel.pop().map(|t| t.2).unwrap_or_default(),
+        truck: judges.truck.pop().map(|t| t.2).unwrap_or_default(),
+    })
+}
+
+/// The feed of a run: the messages the detectors of `work` need.
+fn feed<'a>(
+    sim: &'a Simulation,
+    cfg: &EvalConfig,
+    work: Work,
+    cloud_window: Option<(i64, i64)>,
+) -> Result<Feed<'a>> {
+    let streams = Streams {
+        clouds: work.tunnel,
+        cloud_window,
+        angles: true,
+        poses: work.truck || work.tooth,
+        truth: false,
+    };
+    Ok(Feed::new(
+        sim,
+        timeline(sim, cfg),
+        streams,
+        cfg.transport,
+        truth_period_us(sim),
+    )?)
+}
+
 /// Runs one scenario through every variant.
 pub fn run(
     spec: &RunSpec,
@@ -257,161 +294,115 @@ pub fn run(
     let t0 = Instant::now();
     let sim = simulation(spec, src, extra_sim).with_context(|| format!("run {}", spec.name))?;
     let duration = sim.duration();
-    let mut series = Vec::new();
+    let tl = timeline(&sim, cfg);
+    let mut judges = Judges::new(variants, work)?;
+    let want_tunnel = !judges.tunnel.is_empty();
+    let work = Work {
+        tunnel: want_tunnel,
+        ..work
+    };
+    let mut last = tl.start_utime;
+    for ev in feed(&sim, cfg, work, None)? {
+        last = ev.arrival;
+        judges.feed(ev.channel, &ev.data, ev.arrival);
+    }
+    judges.finish(last);
 
-    // Tunnel: every LiDAR frame (or every frame_stride-th).
-    if work.tunnel && variants.iter().any(|v| v.tunnel.is_some()) {
-        let period = sim.lidar_period();
-        let n = (duration / period + 1e-9).floor() as usize + 1;
-        let mut out: Vec<Series> = variants
-            .iter()
-            .enumerate()
-            .filter_map(|(i, v)| {
-                v.tunnel.as_ref().map(|t| Series {
-                    variant: i,
-                    detector: Detector::Tunnel,
-                    thresholds: t.det.config().thresholds,
-                    recs: Vec::with_capacity(n),
-                })
-            })
-            .collect();
-        let fresh = Freshness {
-            max_age_us: us(cfg.run.angle_max_age),
-        };
-        for k in (0..n).step_by(cfg.run.frame_stride) {
-            let t = k as f64 * period;
-            let truth = sim.truth(t).tunnel.distance;
-            let frame = sim.lidar_frame(t);
-            // The inclinations the detector holds at frame time: samples up to the frame's time.
-            let mut si = 0;
-            for v in variants {
-                let Some(j) = &v.tunnel else { continue };
-                let hist = angle_history(&sim, t, v.lag)?;
-                let r = match j.det.config().mode {
-                    Mode::Paper => j.det.judge(&frame.points, BucketPose::NotUsed),
-                    Mode::Kinematic => match hist.at(us(t), &fresh) {
-                        Ok(incl) => match j.model.predict(&incl) {
-                            Ok(p) => j.det.judge(&frame.points, BucketPose::Predicted(&p)),
-                            Err(e) => {
-                                let reason = FaultReason::Kinematics(e.to_string());
-                                j.det.judge(&frame.points, BucketPose::Unavailable(&reason))
-                            }
-                        },
-                        Err(reason) => j.det.judge(&frame.points, BucketPose::Unavailable(&reason)),
-                    },
-                };
-                out[si].recs.push(FrameRec {
-                    t,
-                    truth,
-                    state: r.state,
-                    clearance: r.clearance,
-                    fault: r.fault.map(|f| f.to_string()),
-                });
-                si += 1;
-            }
+    let scen_t = |utime: i64| tl.scenario_time(utime);
+    let mut series = Vec::new();
+    let mut tunnel_truth: HashMap<i64, f64> = HashMap::new();
+    for (vi, d, out) in &judges.tunnel {
+        let mut recs = Vec::with_capacity(out.len());
+        for j in out {
+            let v = &j.verdict;
+            let when = if v.source_utime != 0 {
+                v.source_utime
+            } else {
+                v.received
+            };
+            let truth = *tunnel_truth
+                .entry(when)
+                .or_insert_with(|| sim.truth(scen_t(when)).tunnel.distance);
+            recs.push(FrameRec {
+                t: scen_t(when),
+                truth,
+                state: v.result.state,
+                clearance: v.result.clearance,
+                fault: v.result.fault.as_ref().map(|f| f.to_string()),
+            });
         }
-        series.extend(out);
+        series.push(Series {
+            variant: *vi,
+            detector: Detector::Tunnel,
+            thresholds: d.session().detector().config().thresholds,
+            recs,
+        });
     }
 
-    // Truck and tooth tip: every inclinometer sample.
-    let rate = sim.config().inclinometers.rate_hz;
-    let n = (duration * rate + 1e-9).floor() as i64 + 1;
-    let want_truck = work.truck && variants.iter().any(|v| v.truck.is_some());
-    let mut truck_out: Vec<Series> = if want_truck {
-        variants
-            .iter()
-            .enumerate()
-            .filter_map(|(i, v)| {
-                v.truck.as_ref().map(|t| Series {
-                    variant: i,
-                    detector: Detector::Truck,
-                    thresholds: t.det.thresholds(),
-                    recs: Vec::with_capacity(n as usize),
-                })
-            })
-            .collect()
-    } else {
-        Vec::new()
-    };
     let mut tooth = Vec::new();
-    if want_truck || work.tooth {
-        let device = variants
-            .first()
-            .and_then(|v| {
-                v.truck
-                    .as_ref()
-                    .map(|t| t.det.device().clone())
-                    .or(v.tunnel.as_ref().map(|t| t.model.device.clone()))
-            })
-            .ok_or_else(|| anyhow!("no detector variant to take the working device from"))?;
-        let dt = 1.0 / rate;
-        let mut lags = variants
-            .iter()
-            .map(|v| LagCompensator::new(v.lag))
-            .collect::<Result<Vec<_>, _>>()?;
-        for k in 0..n {
-            let t = k as f64 * dt;
-            let s = sim.inclination_sample(k);
-            // Each variant's compensation of the reading; the tooth tip uses the first's.
-            let per_variant: Vec<_> = lags
-                .iter_mut()
-                .map(|l| l.push(us(s.stamp), &to_incl(&s)))
-                .collect();
-            let incl = per_variant[0];
-            let state = sim.state_at(t);
-            if work.tooth {
+    let mut truck_truth: HashMap<i64, f64> = HashMap::new();
+    let truck_clearance = |t: f64| {
+        let poses = sim.lhd_poses(t);
+        lhd_sim::truth::truck_clearance(
+            sim.lhd(),
+            &poses.bucket,
+            sim.truck(),
+            &sim.truck_in_world(t),
+        )
+        .distance
+    };
+    for (k, (vi, d, out)) in judges.truck.iter().enumerate() {
+        let mut recs = Vec::with_capacity(out.len());
+        for j in out {
+            let v = &j.verdict;
+            let when = if v.source_stamp_us != 0 {
+                v.source_stamp_us
+            } else {
+                j.judged
+            };
+            let t = scen_t(when);
+            if work.truck {
+                let truth = *truck_truth
+                    .entry(when)
+                    .or_insert_with(|| truck_clearance(t));
+                recs.push(FrameRec {
+                    t,
+                    truth,
+                    state: v.state,
+                    clearance: v.clearance,
+                    fault: v.fault.as_ref().map(|f| f.to_string()),
+                });
+            }
+            // The tooth tip of the first variant's truck detector (from the same lag-compensated
+            // inclinations) against the true one, every sample.
+            if work.tooth && k == 0 && v.source_stamp_us != 0 {
+                let dt = sim.inclination_period_us() as f64 * 1e-6;
                 let a = sim.state_at((t - dt).max(0.0));
                 let b = sim.state_at((t + dt).min(duration));
                 let span = ((t + dt).min(duration) - (t - dt).max(0.0)).max(1e-9);
                 let speed = ((b.q1 - a.q1).abs() + (b.q2 - a.q2).abs()) / span;
+                let state = sim.state_at(t);
                 let truth_tip = sim.lhd().tooth_tip_in_base(state.q1, state.q2);
-                let err = match device.joint_angles(&incl) {
-                    Ok(q) => (device.pose(&q).tooth_tip - truth_tip).norm(),
-                    Err(_) => f64::NAN,
+                let err = if v.candidates == 1 {
+                    (v.tooth_tip - truth_tip).norm()
+                } else {
+                    f64::NAN
                 };
                 tooth.push(ToothRec {
                     err,
                     moving: speed > cfg.run.moving_speed,
                 });
             }
-            if want_truck {
-                let poses = sim.lhd_poses(t);
-                let truth = lhd_sim::truth::truck_clearance(
-                    sim.lhd(),
-                    &poses.bucket,
-                    sim.truck(),
-                    &sim.truck_in_world(t),
-                )
-                .distance;
-                let pose = TruckPoseSample {
-                    t_bt: sim.truck_pose_in_base(t),
-                    status: SensorStatus::Ok,
-                    stamp_us: us(t),
-                };
-                let mut si = 0;
-                for (v, incl) in variants.iter().zip(&per_variant) {
-                    let Some(j) = &v.truck else { continue };
-                    let angles = TruckAngles {
-                        inclinations: *incl,
-                        boom_status: SensorStatus::Ok,
-                        bucket_status: SensorStatus::Ok,
-                        chassis_status: SensorStatus::Ok,
-                        stamp_us: us(t),
-                    };
-                    let r = j.det.judge(Some(&angles), Some(&pose), us(t));
-                    truck_out[si].recs.push(FrameRec {
-                        t,
-                        truth,
-                        state: r.state,
-                        clearance: r.clearance,
-                        fault: (r.state == State::Fault).then_some(r.fault_reason),
-                    });
-                    si += 1;
-                }
-            }
+        }
+        if work.truck {
+            series.push(Series {
+                variant: *vi,
+                detector: Detector::Truck,
+                thresholds: d.session().detector().thresholds(),
+                recs,
+            });
         }
     }
-    series.extend(truck_out);
     Ok(RunOut {
         name: spec.name.clone(),
         group: spec.group.clone(),
@@ -423,27 +414,9 @@ pub fn run(
     })
 }
 
-/// The inclinations the tunnel detector holds at frame time `t`: the samples up to `t`,
-/// lag-compensated in order as the program does, the last six kept.
-fn angle_history(sim: &Simulation, t: f64, lag: LagConfig) -> Result<AngleHistory> {
-    let i0 = sim.inclination_index(t);
-    let mut lag = LagCompensator::new(lag)?;
-    let mut hist = AngleHistory::new(8);
-    for i in (i0 - 12)..=i0 {
-        let s = sim.inclination_sample(i);
-        let incl = lag.push(us(s.stamp), &to_incl(&s));
-        if i > i0 - 6 {
-            hist.push(AngleSample {
-                utime: us(s.stamp),
-                inclinations: incl,
-                usable: true,
-            });
-        }
-    }
-    Ok(hist)
-}
-
-/// Prints the truth and each tunnel variant's verdict at `t`, points in the base frame B.
+/// Prints the truth and each tunnel variant's verdict on the frame at `t`, points in the base
+/// frame B: the run is fed as in [`run`] (inclinometer samples from the start, the scans from
+/// one second before `t`).
 pub fn explain(
     spec: &RunSpec,
     src: &Sources,
@@ -459,6 +432,10 @@ pub fn explain(
             spec.sim_set.join(" ")
         );
     }
+    let tl = timeline(&sim, cfg);
+    let lp = sim.lidar_period_us();
+    let stamp = tl.start_utime + ((t * 1e6).round() as i64 / lp) * lp;
+    let t = tl.scenario_time(stamp);
     let truth = sim.truth(t);
     let t_bw = sim.world_at(t).machine.base_pose().inverse();
     let p = |q: &nalgebra::Point3<f64>| format!("({:.3}, {:.3}, {:.3})", q.x, q.y, q.z);
@@ -473,30 +450,42 @@ pub fn explain(
         truth.truck_clearance.part
     );
     println!("tooth tip in B {}", p(&truth.tooth_tip_base));
-    let frame = sim.lidar_frame(t);
+    let frame = sim.lidar_frame_keyed(t, stamp);
     let mut hits: std::collections::BTreeMap<String, usize> = Default::default();
     for h in &frame.hits {
         *hits.entry(format!("{h:?}")).or_default() += 1;
     }
     println!("frame: {} points, hits {hits:?}", frame.points.len());
-    let fresh = Freshness {
-        max_age_us: us(cfg.run.angle_max_age),
+    let work = Work {
+        tunnel: true,
+        truck: false,
+        tooth: false,
     };
-    for v in variants {
-        let hist = angle_history(&sim, t, v.lag)?;
-        let Some(j) = &v.tunnel else { continue };
-        let pred = hist
-            .at(us(t), &fresh)
-            .ok()
-            .and_then(|i| j.model.predict(&i).ok());
-        let r = match (j.det.config().mode, &pred) {
-            (Mode::Paper, _) => j.det.judge(&frame.points, BucketPose::NotUsed),
-            (Mode::Kinematic, Some(pr)) => j.det.judge(&frame.points, BucketPose::Predicted(pr)),
-            (Mode::Kinematic, None) => j.det.judge(&frame.points, BucketPose::NotUsed),
+    let mut judges = Judges::new(variants, work)?;
+    let mut last = tl.start_utime;
+    for ev in feed(&sim, cfg, work, Some((stamp - 1_000_000, stamp)))? {
+        if ev.stamp > stamp + 200_000 {
+            break;
+        }
+        last = ev.arrival;
+        judges.feed(ev.channel, &ev.data, ev.arrival);
+    }
+    judges.finish(last);
+    for (vi, d, out) in &judges.tunnel {
+        let v = &variants[*vi];
+        let Some(j) = out.iter().find(|j| j.verdict.source_utime == stamp) else {
+            println!("variant {}: no verdict on the frame at {stamp}", v.name);
+            continue;
         };
-        let to_b = |q: &[f32; 3]| {
-            j.model.t_bl * nalgebra::Point3::new(q[0] as f64, q[1] as f64, q[2] as f64)
-        };
+        let r = &j.verdict.result;
+        let mount = d
+            .session()
+            .machine()
+            .lidar(&j.verdict.sensor)
+            .map(|(_, m)| m.t_bl)
+            .ok_or_else(|| anyhow!("no mount for {}", j.verdict.sensor))?;
+        let to_b =
+            |q: &[f32; 3]| mount * nalgebra::Point3::new(q[0] as f64, q[1] as f64, q[2] as f64);
         println!(
             "variant {} ({}): {} clearance {:.4} by {} (voxel {:.4}, observed {:.4}, model {:.4}) fault {:?}",
             v.name,
@@ -509,12 +498,17 @@ pub fn explain(
             r.model_clearance,
             r.fault
         );
+        println!(
+            "  frame received {} us after its capture, judged {} us after that",
+            j.verdict.received - stamp,
+            j.verdict.judged - j.verdict.received
+        );
         if let Some(h) = &r.hidden {
             println!(
                 "  hidden surface: clearance {:.4}, bucket sample {} -> foot {} in B, fit rms {:.4} over {} voxels, carried {:.2} m from the nearest seen voxel, roughness {:.4}",
                 h.clearance,
-                p(&(j.model.t_bl * h.sample)),
-                p(&(j.model.t_bl * h.foot)),
+                p(&(mount * h.sample)),
+                p(&(mount * h.foot)),
                 h.rms,
                 h.points,
                 h.carried,
@@ -545,8 +539,8 @@ pub fn explain(
         }
         println!("  counts {:?}", r.counts);
         println!("  times (us) {:?}", r.times);
-        if let Some(pr) = &pred {
-            let bb = pr.bucket.transformed(&j.model.t_bl);
+        if let Some(pr) = &j.verdict.prediction {
+            let bb = pr.bucket.transformed(&mount);
             println!(
                 "  predicted bucket box in B: centre {} half {:?}",
                 p(&bb.centre),

@@ -12,6 +12,7 @@
 //! The definitions of missed, false alarm and latency are in `config/eval.toml`.
 
 mod config;
+mod crosscheck;
 mod engine;
 mod logeval;
 mod metrics;
@@ -56,6 +57,25 @@ enum Command {
     Log(LogArgs),
     /// Explain one instant of a scenario: truth and every tunnel variant's closest pair, in B.
     Explain(ExplainArgs),
+    /// Run the real programs on a private bus and compare their statuses with the in-process
+    /// verdicts on the same frames.
+    Crosscheck(CrosscheckArgs),
+}
+
+#[derive(Debug, Clone, Args)]
+struct CrosscheckArgs {
+    /// Seconds between starting the programs and the scenario's time 0.
+    #[arg(long, default_value_t = 3.0)]
+    lead: f64,
+    /// Largest clearance difference accepted, metres.
+    #[arg(long, default_value_t = 0.001)]
+    tolerance: f64,
+    /// Also write the JSON report to this file.
+    #[arg(long, value_name = "FILE")]
+    out: Option<PathBuf>,
+    /// Scenario files (named scenarios, one run each). Default: the suite's named scenarios.
+    #[arg(value_name = "SCENARIO")]
+    scenarios: Vec<PathBuf>,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -196,6 +216,7 @@ fn real_main(cli: Cli) -> Result<ExitCode> {
             engine::explain(spec, &ctx.src, &build_variants(&ctx)?, &ctx.cfg, a.t)?;
             Ok(ExitCode::SUCCESS)
         }
+        Some(Command::Crosscheck(a)) => cmd_crosscheck(&ctx, &a),
         Some(Command::Log(a)) => {
             logeval::cmd_log(&ctx.cfg, &a.file, a.out.json, a.out.out.as_deref())
         }
@@ -479,9 +500,10 @@ fn cmd_tooth(ctx: &Ctx, a: &ToothArgs) -> Result<ExitCode> {
         // apply to the detector's model, its sim overrides to the simulated sensors.
         let mut vset = base.set.clone();
         vset.extend(set.iter().filter(|s| !s.starts_with("sim:")).cloned());
+        // The tooth tip is the truck detector's: from the same lag-compensated inclinations.
         let v = Variant::build(
             "default",
-            &[Detector::Tunnel],
+            &[Detector::Truck],
             &Overrides::parse(&vset)?,
             &ctx.src,
         )?;
@@ -505,4 +527,54 @@ fn cmd_tooth(ctx: &Ctx, a: &ToothArgs) -> Result<ExitCode> {
         "paper": { "mean_cm": 1.41, "min_cm": 0.0, "max_cm": 2.52 } });
     emit(&a.out, &out, || report::print_tooth(&rows))?;
     Ok(ExitCode::SUCCESS)
+}
+
+fn cmd_crosscheck(ctx: &Ctx, a: &CrosscheckArgs) -> Result<ExitCode> {
+    let files: Vec<PathBuf> = if a.scenarios.is_empty() {
+        #[derive(serde::Deserialize)]
+        struct SuiteFile {
+            #[serde(default)]
+            scenarios: Vec<PathBuf>,
+        }
+        let suite = ctx.src.suite_path(&ctx.cfg.files);
+        let text = std::fs::read_to_string(&suite)
+            .with_context(|| format!("cannot read {}", suite.display()))?;
+        let s: SuiteFile =
+            toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", suite.display()))?;
+        let dir = suite.parent().map(PathBuf::from).unwrap_or_default();
+        s.scenarios.into_iter().map(|p| dir.join(p)).collect()
+    } else {
+        a.scenarios.clone()
+    };
+    let mut checks = Vec::new();
+    for f in &files {
+        let specs = suite::load_any(f, ctx.cfg.run.seed)?;
+        if specs.len() != 1 || specs[0].group != "scenario" {
+            bail!(
+                "{}: the cross-check takes named scenarios, one run each",
+                f.display()
+            );
+        }
+        checks.push(crosscheck::check(
+            &specs[0],
+            f,
+            &ctx.src,
+            &ctx.cfg,
+            a.lead,
+            a.tolerance,
+        )?);
+    }
+    crosscheck::print(&checks);
+    if let Some(p) = &a.out {
+        std::fs::write(p, serde_json::to_string_pretty(&checks)? + "\n")
+            .with_context(|| format!("cannot write {}", p.display()))?;
+    }
+    let passed = checks
+        .iter()
+        .all(|c| c.detectors.iter().all(|d| d.passed()));
+    Ok(if passed {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }

@@ -163,17 +163,10 @@ impl Report {
                 detectors: merge_rows(&det),
             });
         }
-        let name = |f: &Option<(std::path::PathBuf, String)>| {
-            f.as_ref()
-                .map_or("built-in defaults (file missing)".to_string(), |(p, _)| {
-                    p.display().to_string()
-                })
-        };
         let sources = BTreeMap::from([
             ("sim", src.sim.0.display().to_string()),
-            ("machine", src.machine.0.display().to_string()),
-            ("tunnel_detector", name(&src.tunnel)),
-            ("truck_detector", name(&src.truck)),
+            ("tunnel_detector", src.tunnel.display().to_string()),
+            ("truck_detector", src.truck.display().to_string()),
         ]);
         Report {
             tool: "lhd-eval",

@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 
 use lcm_codec::Message;
-use lhd_msgs::{CollisionStatus, Heartbeat, Inclination, PointCloud, SimTruth, TruckPose};
+use lhd_msgs::{CollisionStatus, Heartbeat, Inclination, LhdPose, PointCloud, SimTruth, TruckPose};
 use serde::Serialize;
 
 /// Byte offset of the `seq` field (an int64) in an encoded message of one of our types,
@@ -15,7 +15,8 @@ pub fn seq_offset(fingerprint: u64) -> Option<usize> {
             || f == Inclination::FINGERPRINT
             || f == Heartbeat::FINGERPRINT
             || f == SimTruth::FINGERPRINT
-            || f == TruckPose::FINGERPRINT =>
+            || f == TruckPose::FINGERPRINT
+            || f == LhdPose::FINGERPRINT =>
         {
             Some(AFTER_UTIME)
         }
@@ -168,6 +169,13 @@ mod tests {
             }
             .encode()
             .unwrap(),
+            LhdPose {
+                seq,
+                utime: -1,
+                ..LhdPose::default()
+            }
+            .encode()
+            .unwrap(),
             CollisionStatus {
                 seq,
                 utime: -1,
@@ -186,7 +194,7 @@ mod tests {
         }
         assert_eq!(
             lhd_msgs::TYPES.len(),
-            6,
+            7,
             "a new type needs its seq offset here"
         );
         assert_eq!(seq_of(b"short"), None);

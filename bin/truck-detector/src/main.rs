@@ -1,13 +1,14 @@
 //! `truck-detector`: the bucket-vs-truck detector as a program.
 //!
-//! Subscribes to `LHD_ANGLES` (`inclination_t`) and `TRUCK_POSE` (`truck_pose_t`, unless the
-//! configuration fixes the truck's pose) and publishes one `TRUCK_COLLISION`
-//! (`collision_status_t`) per angle sample. A watchdog publishes FAULT when the input goes stale
-//! even if nothing arrives. All judging is `lhd_detection::truck::TruckDetector`; this program
-//! only converts messages, keeps the latest inputs, and publishes.
+//! Subscribes to `LHD_ANGLES` (`inclination_t`), `TRUCK_POSE` (`truck_pose_t`, unless the
+//! configuration fixes the truck's pose) and `LHD_POSE` (`lhd_pose_t`), and publishes one
+//! `TRUCK_COLLISION` (`collision_status_t`) per admitted angle sample, and FAULT every angle
+//! period while the input is stale. Everything between a message and a status is
+//! `lhd_app::detectors::TruckDriver` and the session under it; this program parses arguments,
+//! opens LCM or a log, and publishes.
 //!
-//! `--log FILE` runs offline over an LCM log instead: every angle message is judged as fast as
-//! possible (the time is the log's receive time) and one JSON line per result goes to stdout.
+//! `--log FILE` runs offline over an LCM log instead: every event goes through the same driver at
+//! its receive time, and one JSON line per status goes to stdout.
 
 mod convert;
 
@@ -16,23 +17,20 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::rc::Rc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use lhd_app::cli::CommonArgs;
+use lhd_app::detectors::{DetectorConfig, TruckDriver, TruckFile, TruckJudged, load_detector};
 use lhd_app::heartbeat::{Health, Heartbeat};
 use lhd_app::rate::RateMeter;
 use lhd_app::shutdown::Shutdown;
 use lhd_detection::State;
-use lhd_detection::truck::{
-    AngleSample, TruckDetector, TruckDetectorConfig, TruckPoseSample, TruckVerdict,
-};
-use lhd_kinematics::MachineConfig;
-use lhd_msgs::{CollisionStatus, Inclination, TruckPose};
-use serde::Deserialize;
 
-use crate::convert::{angle_sample, status_message, truck_pose_sample, verdict_json};
+use crate::convert::verdict_json;
+
+const PROGRAM: &str = "truck-detector";
 
 const ABOUT: &str =
     "Bucket-vs-truck collision detector: inclinations + kinematics + oriented boxes";
@@ -40,30 +38,32 @@ const ABOUT: &str =
 const LONG_ABOUT: &str = "\
 Bucket-vs-truck collision detector (the paper's Algorithm 2).
 
-Subscribes to LHD_ANGLES (inclination_t) and TRUCK_POSE (truck_pose_t; or uses a fixed truck pose
-from the configuration) and publishes one TRUCK_COLLISION (collision_status_t) for every angle
-sample: CLEAR, WARNING (within detector.warning_distance), COLLISION (below
-detector.collision_threshold, or penetrating) or FAULT (no or stale angles or truck pose, bad
-sensor status, out-of-range values) with the reason. A watchdog publishes FAULT when the input
-goes stale even if no message arrives. The clearance is the exact distance between the bucket's
-convex hull and the truck's boxes; the SAT value of the bucket's box is reported alongside.
+Subscribes to LHD_ANGLES (inclination_t), TRUCK_POSE (truck_pose_t; or uses a fixed truck pose
+from the configuration) and LHD_POSE (lhd_pose_t: places a truck pose given in the world frame at
+each sample's instant), and publishes one TRUCK_COLLISION (collision_status_t) for every angle
+sample: CLEAR, WARNING (within truck.thresholds.warning), COLLISION (below
+truck.thresholds.collision, or penetrating) or FAULT (no or stale angles or poses, bad sensor
+status, out-of-range values) with the reason. Inputs stamped in the future, stale on arrival,
+duplicated or out of order are rejected and counted. FAULT is published every angle period while
+the input is stale, even if no message arrives. The clearance is the exact distance between the
+bucket's convex hull and the truck's boxes; the SAT value of the bucket's box is reported alongside.
 
-Configuration: config/truck-detector.toml (detector and program) and the machine description it
-names (config/machine.toml: working device, truck). `--set section.key=value` overrides a value
-of the detector's file (e.g. `--set detector.collision_threshold=0.2`, `--set
-detector.angle_period_s=0.1`); `--set machine.section.key=value` one of the machine description
-(e.g. `--set machine.truck.model=naive`). Ctrl-C or SIGTERM stops it cleanly.";
+Configuration: config/truck-detector.toml and the machine description it names
+(config/machine.toml: working device, truck). `--set section.key=value` overrides a value of the
+detector's file (e.g. `--set truck.thresholds.collision=0.2`, `--set timing.stale_periods=4`);
+`--set machine.section.key=value` one of the machine description (e.g. `--set
+machine.truck.model=naive`). Ctrl-C or SIGTERM stops it cleanly.";
 
 #[derive(Debug, Parser)]
 #[command(version, about = ABOUT, long_about = LONG_ABOUT)]
 struct Cli {
-    /// Machine description (working device and truck, TOML). Default: `program.machine_config`
-    /// of the configuration, relative to the configuration file's folder.
+    /// Machine description (working device and truck, TOML). Default: `machine_config` of the
+    /// configuration, next to the configuration file.
     #[arg(long, value_name = "FILE")]
     machine: Option<PathBuf>,
 
-    /// Offline mode: judge every LHD_ANGLES message of this LCM log as fast as possible and print
-    /// one JSON line per result on stdout (publishes nothing). Time is the log's receive time.
+    /// Offline mode: feed every event of this LCM log through the detector at its receive time
+    /// and print one JSON line per status on stdout (publishes nothing).
     #[arg(long, value_name = "FILE")]
     log: Option<PathBuf>,
 
@@ -73,281 +73,134 @@ struct Cli {
     common: CommonArgs,
 }
 
-/// `[program]` of `config/truck-detector.toml` (documented there).
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct ProgramConfig {
-    lcm_url: String,
-    machine_config: PathBuf,
-    angles_channel: String,
-    truck_pose_channel: String,
-    status_channel: String,
-    watchdog_period_s: f64,
-    heartbeat_period_s: f64,
-    /// SCHED_FIFO priority of the detector's threads (0 = normal scheduling).
-    #[serde(default)]
-    realtime_priority: u8,
-}
-
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct FileConfig {
-    detector: TruckDetectorConfig,
-    program: ProgramConfig,
-}
-
 fn main() -> ExitCode {
     let cli = Cli::parse();
     lhd_app::init_tracing(cli.common.verbose);
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("truck-detector: error: {e:#}");
+            eprintln!("{PROGRAM}: error: {e:#}");
             ExitCode::FAILURE
         }
     }
 }
 
-/// Loads both files, the `--set machine.*` overrides going to the machine description.
-fn load(cli: &Cli) -> Result<(FileConfig, MachineConfig)> {
-    let (machine_sets, own_sets): (Vec<String>, Vec<String>) = cli
-        .common
-        .set
-        .iter()
-        .cloned()
-        .partition(|s| s.trim_start().starts_with("machine."));
-    let machine_sets: Vec<String> = machine_sets
-        .iter()
-        .map(|s| s.trim_start().trim_start_matches("machine.").to_string())
-        .collect();
+fn run(cli: Cli) -> Result<()> {
     let path = match &cli.common.config {
         Some(p) => p.clone(),
         None => lhd_app::config::default_path("truck-detector.toml")?,
     };
-    let cfg: FileConfig = lhd_app::config::load(&path, &own_sets)?;
-    tracing::info!("configuration: {}", path.display());
-    let mpath = match &cli.machine {
-        Some(p) => p.clone(),
-        None if cfg.program.machine_config.is_absolute() => cfg.program.machine_config.clone(),
-        None => path
-            .parent()
-            .unwrap_or(Path::new("."))
-            .join(&cfg.program.machine_config),
-    };
-    let machine: MachineConfig = lhd_app::config::load(&mpath, &machine_sets)
-        .with_context(|| format!("machine description {}", mpath.display()))?;
-    tracing::info!("machine description: {}", mpath.display());
-    for (name, v) in [
-        ("program.watchdog_period_s", cfg.program.watchdog_period_s),
-        ("program.heartbeat_period_s", cfg.program.heartbeat_period_s),
-    ] {
-        if !(v.is_finite() && v > 0.0) {
-            bail!("{name} must be > 0 seconds, got {v}");
-        }
-    }
-    lhd_app::realtime::validate(cfg.program.realtime_priority, "program.realtime_priority")?;
-    Ok((cfg, machine))
-}
-
-fn run(cli: Cli) -> Result<()> {
-    let (cfg, machine) = load(&cli)?;
-    let det = TruckDetector::new(
-        cfg.detector.clone(),
-        machine.working_device.clone(),
-        &machine.truck,
-    )
-    .context("invalid detector configuration")?;
-    let lag = lhd_kinematics::LagCompensator::new(machine.inclinometer_lag)
-        .context("invalid machine configuration")?;
+    let cfg: DetectorConfig<TruckFile> =
+        load_detector(&path, &cli.common.set, cli.machine.as_deref())?;
+    tracing::info!(
+        "configuration: {}, machine: {}",
+        cfg.path.display(),
+        cfg.machine_path.display()
+    );
+    let driver = TruckDriver::new(&cfg.file, &cfg.machine)?;
     match &cli.log {
-        Some(log) => offline(&det, lag, &cfg.program, log),
-        None => live(&det, lag, &cfg.program, &cli.common),
+        Some(log) => offline(driver, log),
+        None => live(&cfg, driver, &cli.common),
     }
 }
 
-/// What the handlers share with the main loop.
-#[derive(Debug, Default)]
-struct Inputs {
-    angles: Option<AngleSample>,
-    /// The latest truck pose, or why the latest message was unusable.
-    pose: Option<Result<TruckPoseSample, String>>,
-    /// Angle samples waiting to be judged (normally at most one).
-    pending: Vec<AngleSample>,
-    /// The inclinometers' lag compensation (`machine.toml [inclinometer_lag]`).
-    lag: lhd_kinematics::LagCompensator,
-    last_angle_seq: Option<i64>,
-    received: i64,
-    undecodable: i64,
-    angle_gaps: i64,
-}
-
-fn judge(
-    det: &TruckDetector,
-    angles: Option<&AngleSample>,
-    pose: Option<&Result<TruckPoseSample, String>>,
-    now: i64,
-) -> TruckVerdict {
-    if !det.has_fixed_truck_pose()
-        && let Some(Err(reason)) = pose
-    {
-        return TruckVerdict::fault(reason.clone(), angles.map_or(0, |a| a.stamp_us));
-    }
-    det.judge(angles, pose.and_then(|p| p.as_ref().ok()), now)
-}
+/// What the LCM handler hands to the main loop: (channel, payload, receive time).
+type Inbox = Rc<RefCell<Vec<(String, Vec<u8>, i64)>>>;
 
 fn live(
-    det: &TruckDetector,
-    lag: lhd_kinematics::LagCompensator,
-    prog: &ProgramConfig,
+    cfg: &DetectorConfig<TruckFile>,
+    mut driver: TruckDriver,
     common: &CommonArgs,
 ) -> Result<()> {
+    let file = &cfg.file;
     // Before any thread is started (the signal handler's, LCM's): they inherit the policy.
-    lhd_app::realtime::apply(prog.realtime_priority, "program.realtime_priority")?;
-    if prog.realtime_priority > 0 {
-        tracing::info!(
-            "truck-detector: SCHED_FIFO priority {}",
-            prog.realtime_priority
-        );
+    let prio = file.program.realtime_priority;
+    lhd_app::realtime::apply(prio, "program.realtime_priority")?;
+    if prio > 0 {
+        tracing::info!("{PROGRAM}: SCHED_FIFO priority {prio}");
     }
     let shutdown = Shutdown::install()?;
-    let url = common.resolve_lcm_url(Some(&prog.lcm_url));
+    let url = common.resolve_lcm_url(Some(&file.lcm_url));
     let lcm = lcm::Lcm::new(url.as_deref()).context("cannot create the LCM instance")?;
     tracing::info!(
-        "judging {} against {} on {}, publishing {}",
-        prog.angles_channel,
-        if det.has_fixed_truck_pose() {
-            "a fixed truck pose".to_string()
-        } else {
-            prog.truck_pose_channel.clone()
-        },
+        "judging {} on {}, publishing {}",
+        driver.inputs().join(" + "),
         lcm.url(),
-        prog.status_channel
+        file.channels.status
     );
-    let inputs = Rc::new(RefCell::new(Inputs {
-        lag,
-        ..Inputs::default()
-    }));
-    let _angles_sub = {
-        let inputs = inputs.clone();
-        lcm.subscribe_msg::<Inclination, _>(
-            &regex_escape(&prog.angles_channel),
-            move |_, msg, _| {
-                let mut i = inputs.borrow_mut();
-                i.received += 1;
-                match msg {
-                    Ok(m) => {
-                        if let Some(prev) = i.last_angle_seq
-                            && m.seq != prev.wrapping_add(1)
-                        {
-                            i.angle_gaps += 1;
-                        }
-                        i.last_angle_seq = Some(m.seq);
-                        let mut s = angle_sample(&m);
-                        s.inclinations = i.lag.push(s.stamp_us, &s.inclinations);
-                        i.angles = Some(s);
-                        i.pending.push(s);
-                    }
-                    Err(e) => {
-                        i.undecodable += 1;
-                        tracing::debug!("undecodable angle message: {e}");
-                    }
-                }
-            },
-        )?
-    };
-    let _pose_sub = if det.has_fixed_truck_pose() {
-        None
-    } else {
-        let inputs = inputs.clone();
-        Some(lcm.subscribe_msg::<TruckPose, _>(
-            &regex_escape(&prog.truck_pose_channel),
-            move |_, msg, _| {
-                let mut i = inputs.borrow_mut();
-                i.received += 1;
-                match msg {
-                    Ok(m) => i.pose = Some(truck_pose_sample(&m)),
-                    Err(e) => {
-                        i.undecodable += 1;
-                        tracing::debug!("undecodable truck pose: {e}");
-                    }
-                }
-            },
-        )?)
-    };
-
+    let inbox: Inbox = Rc::default();
+    let mut subs = Vec::new();
+    for channel in driver.inputs() {
+        let ib = inbox.clone();
+        subs.push(
+            lcm.subscribe(&lhd_app::bus::channel_regex(&channel), move |m| {
+                ib.borrow_mut()
+                    .push((m.channel.to_owned(), m.data.to_vec(), m.recv_utime));
+            })?,
+        );
+    }
     let mut hb = Heartbeat::new(
-        "truck-detector",
-        Duration::from_secs_f64(prog.heartbeat_period_s),
+        PROGRAM,
+        Duration::from_secs_f64(file.program.heartbeat_period),
     );
     let mut rate = RateMeter::new(Duration::from_secs(2));
-    let watchdog = Duration::from_secs_f64(prog.watchdog_period_s);
-    let angle_period_us = (det.config().angle_period_s * 1e6) as i64;
-    let mut seq: i64 = 0;
-    let mut last_publish_us = i64::MIN;
     let mut last_state = State::Fault;
     let mut last_reason = String::from("starting");
     let mut counts = [0i64; 4];
     let mut publish_errors = 0i64;
 
     while !shutdown.requested() {
-        if let Err(e) = lcm.handle_timeout(watchdog) {
-            tracing::warn!("LCM dispatch failed: {e}");
-            std::thread::sleep(watchdog);
-        }
-        let (pending, latest, pose) = {
-            let mut i = inputs.borrow_mut();
-            (std::mem::take(&mut i.pending), i.angles, i.pose.clone())
-        };
-        let mut verdicts = Vec::with_capacity(pending.len().max(1));
-        for a in &pending {
-            let t0 = Instant::now();
-            let now = lhd_app::clock::now_utime();
-            let v = judge(det, Some(a), pose.as_ref(), now);
-            verdicts.push((v, t0.elapsed(), now));
-        }
-        // Watchdog: nothing judged for an angle period -> judge the latest input again; publish
-        // only a FAULT (stale or missing input), at most once per angle period.
         let now = lhd_app::clock::now_utime();
-        if pending.is_empty() && now.saturating_sub(last_publish_us) >= angle_period_us {
-            let t0 = Instant::now();
-            let v = judge(det, latest.as_ref(), pose.as_ref(), now);
-            if v.state == State::Fault {
-                verdicts.push((v, t0.elapsed(), now));
-            }
+        let wait = driver
+            .next_deadline()
+            .map_or(20_000, |d| d.saturating_sub(now).clamp(0, 20_000));
+        if let Err(e) = lcm.handle_timeout(Duration::from_micros(wait as u64)) {
+            tracing::warn!("LCM dispatch failed: {e}");
+            std::thread::sleep(Duration::from_millis(5));
         }
-        for (v, took, now) in verdicts {
-            seq += 1;
-            let msg: CollisionStatus = status_message(det, &v, seq, now, took);
-            match lcm.publish_msg(&prog.status_channel, &msg) {
+        let messages = std::mem::take(&mut *inbox.borrow_mut());
+        let mut judged: Vec<TruckJudged> = Vec::new();
+        for (channel, data, recv) in &messages {
+            hb.received += 1;
+            judged.extend(driver.message(channel, data, *recv));
+        }
+        judged.extend(driver.poll(lhd_app::clock::now_utime()));
+        for j in judged {
+            let mut msg = j.status;
+            msg.utime = lhd_app::clock::now_utime();
+            match lcm.publish_msg(&file.channels.status, &msg) {
                 Ok(()) => hb.published += 1,
                 Err(e) => {
                     publish_errors += 1;
-                    tracing::warn!("cannot publish {}: {e}", prog.status_channel);
+                    tracing::warn!("cannot publish {}: {e}", file.channels.status);
                 }
             }
-            last_publish_us = now;
+            let v = &j.verdict;
             rate.tick();
             counts[v.state.as_i8() as usize] += 1;
-            if v.state != last_state || (v.state == State::Fault && v.fault_reason != last_reason) {
+            let reason = v.fault.as_ref().map(|f| f.to_string()).unwrap_or_default();
+            if v.state != last_state || (v.state == State::Fault && reason != last_reason) {
                 tracing::info!(
                     "{} {}",
                     v.state,
                     if v.state == State::Fault {
-                        v.fault_reason.clone()
+                        reason.clone()
                     } else {
                         format!("clearance {:.3} m ({})", v.clearance, v.part)
                     }
                 );
             }
             last_state = v.state;
-            last_reason = v.fault_reason.clone();
+            last_reason = reason;
         }
-        {
-            let i = inputs.borrow();
-            hb.received = i.received;
-            hb.dropped = i.undecodable + i.angle_gaps;
-            hb.set_counter("undecodable", i.undecodable);
-            hb.set_counter("angle_gaps", i.angle_gaps);
+        let c = driver.session().counters();
+        hb.dropped = c.streams.iter().map(|(_, s)| s.rejected() as i64).sum();
+        for (stream, s) in &c.streams {
+            hb.set_counter(&format!("{}_rejected", stream.name()), s.rejected() as i64);
+            hb.set_counter(
+                &format!("{}_undecodable", stream.name()),
+                s.undecodable as i64,
+            );
         }
         hb.set_counter("clear", counts[0]);
         hb.set_counter("warning", counts[1]);
@@ -363,42 +216,35 @@ fn live(
             tracing::warn!("cannot publish the heartbeat: {e}");
         }
     }
+    drop(subs);
     tracing::info!(
-        "stopped: {} statuses ({} clear, {} warning, {} collision, {} fault)",
-        seq,
+        "stopped: {} statuses ({} clear, {} warning, {} collision, {} fault); inputs {}",
+        counts.iter().sum::<i64>(),
         counts[0],
         counts[1],
         counts[2],
-        counts[3]
+        counts[3],
+        driver.session().counters().summary()
     );
     Ok(())
 }
 
-/// LCM subscribes by (anchored) regular expression: a channel name is matched literally.
-fn regex_escape(channel: &str) -> String {
-    let mut out = String::with_capacity(channel.len());
-    for c in channel.chars() {
-        if "\\.+*?()|[]{}^$".contains(c) {
-            out.push('\\');
-        }
-        out.push(c);
-    }
-    out
-}
-
-fn offline(
-    det: &TruckDetector,
-    mut lag: lhd_kinematics::LagCompensator,
-    prog: &ProgramConfig,
-    log: &Path,
-) -> Result<()> {
-    let reader = lcm_log::LogReader::open(log)
+fn offline(mut driver: TruckDriver, log: &Path) -> Result<()> {
+    let mut reader = lcm_log::LogReader::open(log)
         .with_context(|| format!("cannot open the log {}", log.display()))?;
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
-    let mut pose: Option<Result<TruckPoseSample, String>> = None;
-    let (mut judged, mut undecodable) = (0u64, 0u64);
-    let mut reader = reader;
+    let mut events = 0u64;
+    let write =
+        |j: &TruckJudged, out: &mut std::io::BufWriter<std::io::StdoutLock<'_>>| -> Result<bool> {
+            if let Err(err) = writeln!(out, "{}", verdict_json(j)) {
+                if err.kind() == std::io::ErrorKind::BrokenPipe {
+                    return Ok(false);
+                }
+                return Err(err).context("cannot write to stdout");
+            }
+            Ok(true)
+        };
     while let Some(item) = reader
         .next_item()
         .with_context(|| format!("reading {}", log.display()))?
@@ -410,39 +256,41 @@ fn offline(
                 continue;
             }
         };
-        if e.channel == prog.truck_pose_channel && !det.has_fixed_truck_pose() {
-            match <TruckPose as lcm::Message>::decode(&e.data) {
-                Ok(m) => pose = Some(truck_pose_sample(&m)),
-                Err(_) => undecodable += 1,
-            }
-        } else if e.channel == prog.angles_channel {
-            let m = match <Inclination as lcm::Message>::decode(&e.data) {
-                Ok(m) => m,
-                Err(_) => {
-                    undecodable += 1;
-                    continue;
+        events += 1;
+        while let Some(d) = driver.next_deadline()
+            && d <= e.timestamp_us
+        {
+            match driver.poll(d) {
+                Some(j) => {
+                    if !write(&j, &mut out)? {
+                        return Ok(());
+                    }
                 }
-            };
-            let mut a = angle_sample(&m);
-            a.inclinations = lag.push(a.stamp_us, &a.inclinations);
-            let t0 = Instant::now();
-            let v = judge(det, Some(&a), pose.as_ref(), e.timestamp_us);
-            let took = t0.elapsed();
-            judged += 1;
-            let line = verdict_json(&v, e.timestamp_us, took);
-            if let Err(err) = writeln!(out, "{line}") {
-                if err.kind() == std::io::ErrorKind::BrokenPipe {
-                    return Ok(());
+                None => {
+                    if driver.next_deadline().is_some_and(|n| n <= d) {
+                        break;
+                    }
                 }
-                return Err(err).context("cannot write to stdout");
             }
+        }
+        if let Some(j) = driver.message(&e.channel, &e.data, e.timestamp_us)
+            && !write(&j, &mut out)?
+        {
+            return Ok(());
         }
     }
     out.flush().context("cannot write to stdout")?;
+    let c = driver.session().counters();
     eprintln!(
-        "truck-detector: {judged} angle samples judged, {undecodable} undecodable messages, {} bytes skipped in {}",
+        "{PROGRAM}: {events} events, {} statuses ({} FAULT), {} bytes skipped in {}; inputs {}",
+        c.verdicts,
+        c.faults,
         reader.skipped_bytes(),
-        log.display()
+        log.display(),
+        c.summary()
     );
+    if events == 0 {
+        bail!("{} holds no readable event", log.display());
+    }
     Ok(())
 }

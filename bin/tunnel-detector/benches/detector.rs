@@ -342,8 +342,8 @@ fn load_frames() -> FrameSet {
         .into_iter()
         .map(|f| Frame {
             prediction: model
-                .predict(&f.incl)
-                .map_err(|e| FaultReason::Kinematics(e.to_string())),
+                .predict(&f.incl, &model.lidars[0].t_bl)
+                .map_err(FaultReason::Kinematics),
             id: f.id,
             points: f.points,
         })

@@ -1,40 +1,36 @@
 //! `tunnel-detector`: the bucket-vs-tunnel detector.
 //!
-//! Live: subscribes to `LIDAR_POINTS` (and `LHD_ANGLES` in kinematic mode), publishes a
-//! `collision_status_t` on `TUNNEL_COLLISION` for every frame (FAULT for an undecodable one) and,
-//! timer-driven, FAULT every period while no frame has arrived for three periods; optionally the
-//! labelled cloud on `TUNNEL_LABELS`; a heartbeat on `HEARTBEAT_TUNNEL_DETECTOR`.
+//! Live: subscribes to `LIDAR_POINTS` (and `LHD_ANGLES` in kinematic mode) and publishes a
+//! `collision_status_t` on `TUNNEL_COLLISION` for every frame (FAULT for an undecodable or badly
+//! stamped one, and every period while a LiDAR is silent); optionally the labelled cloud on
+//! `TUNNEL_LABELS`; a heartbeat on `HEARTBEAT_TUNNEL_DETECTOR` with the input counters.
 //!
-//! Offline: `--log FILE` judges every frame of an LCM log as fast as possible (angles from the
-//! same log); `--json` prints one JSON line per frame; `--dump DIR` writes each frame's voxels as
-//! PLY with cluster label and role.
+//! Offline: `--log FILE` feeds every event of an LCM log, at its receive time, through the same
+//! driver (the log's time is the clock); `--json` prints one JSON line per status; `--dump DIR`
+//! writes each frame's voxels as PLY with cluster label and role.
+//!
+//! Everything between a message and a status is `lhd_app::detectors::TunnelDriver` and the
+//! session under it: this file parses arguments, opens LCM or the log, and publishes.
 //!
 //! ```text
 //! tunnel-detector [--config FILE] [--set KEY=VALUE]... [--lcm-url URL] [--json] [--dump DIR]
 //! tunnel-detector --log FILE [--json] [--dump DIR] [--set ...]
 //! ```
 
-mod config;
 mod output;
 
 use std::cell::RefCell;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::rc::Rc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::Parser;
-use lcm::{Lcm, Message};
+use lcm::Lcm;
+use lhd_app::detectors::{DetectorConfig, TunnelDriver, TunnelFile, TunnelJudged, load_detector};
 use lhd_app::heartbeat::{Health, Heartbeat};
-use lhd_detection::tunnel::{
-    AngleHistory, AngleSample, BucketPose, FaultReason, MachineModel, Mode, TunnelDetector,
-    TunnelResult,
-};
-use lhd_detection::{Freshness, State};
-use lhd_msgs::{CollisionStatus, Inclination, PointCloud};
-
-use crate::config::Config;
+use lhd_detection::State;
 
 /// Name of the program (heartbeat channel, config file).
 const PROGRAM: &str = "tunnel-detector";
@@ -47,7 +43,7 @@ struct Cli {
     /// Judge every frame of this LCM log as fast as possible instead of listening.
     #[arg(long, value_name = "FILE")]
     log: Option<PathBuf>,
-    /// Print one JSON line per frame on stdout (state, clearance, counts, stage times).
+    /// Print one JSON line per status on stdout (state, clearance, counts, stage times).
     #[arg(long)]
     json: bool,
     /// Write each frame's voxels as PLY (with label and role) into this folder.
@@ -68,9 +64,13 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: Cli) -> Result<()> {
-    let cfg = Config::load(&cli.common)?;
+    let path = match &cli.common.config {
+        Some(p) => p.clone(),
+        None => lhd_app::config::default_path("tunnel-detector.toml")?,
+    };
+    let cfg: DetectorConfig<TunnelFile> = load_detector(&path, &cli.common.set, None)?;
     // First, before any thread: on success this executes the program again and does not return.
-    if cfg.timing.retain_heap
+    if cfg.file.program.retain_heap
         && let Err(e) = lhd_app::memory::retain_heap()
     {
         tracing::warn!(
@@ -79,377 +79,237 @@ fn run(cli: Cli) -> Result<()> {
             lhd_app::memory::VAR
         );
     }
+    tracing::info!(
+        "configuration: {}, machine: {}",
+        cfg.path.display(),
+        cfg.machine_path.display()
+    );
     if let Some(dir) = &cli.dump {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("cannot create dump folder {}", dir.display()))?;
+        let probe = dir.join(".tunnel-detector-write-test");
+        std::fs::write(&probe, b"")
+            .with_context(|| format!("dump folder {} is not writable", dir.display()))?;
+        let _ = std::fs::remove_file(probe);
     }
-    let mut judge = Judge::new(&cfg, cli.json, cli.dump.clone())?;
+    let driver = TunnelDriver::new(&cfg.file, &cfg.machine)?;
+    let mut out = Output {
+        json: cli.json,
+        dump: cli.dump.clone(),
+        frames: 0,
+        faults: 0,
+    };
     match &cli.log {
-        Some(path) => offline(&cfg, &mut judge, path),
-        None => live(&cfg, &cli, judge),
+        Some(log) => offline(driver, &mut out, log),
+        None => live(&cfg, &cli, driver, &mut out),
     }
 }
 
-/// Everything needed to turn one decoded frame into a verdict.
-struct Judge {
-    detector: TunnelDetector,
-    machine: Option<MachineModel>,
-    angles: AngleHistory,
-    /// The inclinometers' lag compensation, applied before the history.
-    lag: lhd_kinematics::LagCompensator,
-    angle_fresh: Freshness,
+/// What happens to each status besides publishing it.
+struct Output {
     json: bool,
-    dump: Option<std::path::PathBuf>,
-    seq: i64,
+    dump: Option<PathBuf>,
     frames: u64,
     faults: u64,
 }
 
-impl Judge {
-    fn new(cfg: &Config, json: bool, dump: Option<PathBuf>) -> Result<Self> {
-        let detector = TunnelDetector::new(cfg.tunnel).context("invalid [tunnel] configuration")?;
-        let machine = match cfg.tunnel.mode {
-            Mode::Kinematic => Some(
-                MachineModel::from_config(&cfg.machine).context("invalid machine configuration")?,
-            ),
-            Mode::Paper => None,
-        };
-        Ok(Judge {
-            detector,
-            machine,
-            angles: AngleHistory::new(cfg.timing.angle_history),
-            lag: lhd_kinematics::LagCompensator::new(cfg.machine.inclinometer_lag)
-                .context("invalid machine configuration")?,
-            angle_fresh: Freshness::from_periods(
-                cfg.timing.angle_period,
-                cfg.timing.angle_timeout_periods,
-            ),
-            json,
-            dump,
-            seq: 0,
-            frames: 0,
-            faults: 0,
-        })
-    }
-
-    fn add_angles(&mut self, m: &Inclination) {
-        let ok = |s: i8| s == Inclination::STATUS_OK || s == Inclination::STATUS_DEGRADED;
-        let reading = lhd_kinematics::Inclinations {
-            boom: m.boom_inclination,
-            bucket: m.bucket_inclination,
-            chassis_pitch: m.chassis_pitch,
-            chassis_roll: m.chassis_roll,
-        };
-        self.angles.push(AngleSample {
-            utime: m.utime,
-            inclinations: self.lag.push(m.utime, &reading),
-            usable: ok(m.boom_status) && ok(m.bucket_status) && ok(m.chassis_status),
-        });
-    }
-
-    /// Judges one frame; returns the status to publish and the result.
-    fn frame(&mut self, cloud: &PointCloud) -> (CollisionStatus, TunnelResult) {
-        let t0 = Instant::now();
-        self.frames += 1;
-        // The wire's coordinate arrays go to the range filter as they are (no gathered copy).
-        let (x, y, z) = (&cloud.x, &cloud.y, &cloud.z);
-        let mut tooth_tip = None;
-        let result = match &self.machine {
-            None => self.detector.judge_xyz(x, y, z, BucketPose::NotUsed),
-            Some(model) => {
-                let prediction = self
-                    .angles
-                    .at(cloud.utime, &self.angle_fresh)
-                    .and_then(|incl| {
-                        model
-                            .predict(&incl)
-                            .map_err(|e| FaultReason::Kinematics(e.to_string()))
-                    });
-                match &prediction {
-                    Ok(p) => {
-                        tooth_tip = p.tooth_tip_base;
-                        self.detector.judge_xyz(x, y, z, BucketPose::Predicted(p))
-                    }
-                    Err(reason) => {
-                        self.detector
-                            .judge_xyz(x, y, z, BucketPose::Unavailable(reason))
-                    }
-                }
-            }
-        };
-        let status = self.status(cloud.utime, &result, tooth_tip, t0);
-        if self.json {
-            println!("{}", output::json_line(cloud, &status, &result));
+impl Output {
+    fn judged(&mut self, j: &TunnelJudged) {
+        if j.verdict.seq != 0 || j.verdict.source_utime != 0 {
+            self.frames += 1;
         }
-        if let Some(dir) = &self.dump
-            && let Err(e) = output::write_ply(dir, cloud.seq, &result)
-        {
-            tracing::warn!("PLY dump of frame {}: {e:#}", cloud.seq);
-        }
-        (status, result)
-    }
-
-    /// A FAULT status for input that is not a frame (undecodable) or for silence.
-    fn fault(&mut self, source_utime: i64, reason: FaultReason) -> CollisionStatus {
-        let r = TunnelResult::fault(reason);
-        let status = self.status(source_utime, &r, None, Instant::now());
-        if self.json {
-            println!("{}", output::json_fault(&status));
-        }
-        status
-    }
-
-    fn status(
-        &mut self,
-        source_utime: i64,
-        r: &TunnelResult,
-        tooth_tip: Option<nalgebra::Point3<f64>>,
-        t0: Instant,
-    ) -> CollisionStatus {
-        self.seq += 1;
-        if r.state == State::Fault {
+        if j.verdict.result.state == State::Fault {
             self.faults += 1;
         }
-        let th = self.detector.config().thresholds;
-        let nan3 = [f64::NAN; 3];
-        let (cb, co) = match r.closest {
-            Some((b, o)) => (b.map(|v| v as f64), o.map(|v| v as f64)),
-            None => (nan3, nan3),
-        };
-        CollisionStatus {
-            utime: lhd_app::clock::now_utime(),
-            source_utime,
-            seq: self.seq,
-            detector: "tunnel".into(),
-            state: r.state.as_i8(),
-            clearance: r.clearance,
-            threshold: th.collision,
-            warning_distance: th.warning,
-            sat_value: f64::NAN,
-            closest_bucket: cb,
-            closest_other: co,
-            frame: "lidar".into(),
-            // "tunnel_hidden": the closest rock is inferred behind the bucket (not measured).
-            part: match (r.closest.is_some(), r.decided_by) {
-                (false, _) => String::new(),
-                (true, lhd_detection::tunnel::Basis::Hidden) => "tunnel_hidden".into(),
-                (true, _) => "tunnel".into(),
-            },
-            tooth_tip: tooth_tip.map_or(nan3, |p| [p.x, p.y, p.z]),
-            fault_reason: r.fault.as_ref().map(|f| f.to_string()).unwrap_or_default(),
-            processing_us: t0.elapsed().as_micros().min(i32::MAX as u128) as i32,
+        if self.json {
+            println!("{}", output::json_line(j));
+        }
+        if let Some(dir) = &self.dump
+            && j.verdict.source_utime != 0
+            && let Err(e) = output::write_ply(dir, j.verdict.seq, &j.verdict.result)
+        {
+            tracing::warn!("PLY dump of frame {}: {e:#}", j.verdict.seq);
         }
     }
 }
 
-/// Offline: every frame of a log, as fast as possible.
-fn offline(cfg: &Config, judge: &mut Judge, path: &std::path::Path) -> Result<()> {
-    let reader = lcm_log::LogReader::open(path)
-        .with_context(|| format!("cannot open log {}", path.display()))?;
-    let mut undecodable = 0u64;
-    for item in reader {
-        let ev = item.with_context(|| format!("reading {}", path.display()))?;
-        if ev.channel == cfg.channels.angles && judge.machine.is_some() {
-            match Inclination::decode(&ev.data) {
-                Ok(m) => judge.add_angles(&m),
-                Err(e) => {
-                    undecodable += 1;
-                    tracing::warn!("undecodable {} event {}: {e}", ev.channel, ev.event_number);
-                }
+/// Offline: every event of a log through the driver, the log's receive times as the clock.
+fn offline(mut driver: TunnelDriver, out: &mut Output, path: &std::path::Path) -> Result<()> {
+    let mut reader = lcm_log::LogReader::open(path)
+        .with_context(|| format!("cannot open the log {}", path.display()))?;
+    let mut events = 0u64;
+    let mut last = 0i64;
+    while let Some(item) = reader
+        .next_item()
+        .with_context(|| format!("reading {}", path.display()))?
+    {
+        let ev = match item {
+            lcm_log::LogItem::Event(e) => e,
+            lcm_log::LogItem::Skipped(s) => {
+                tracing::warn!("{}: {s}", path.display());
+                continue;
             }
-        } else if ev.channel == cfg.channels.points {
-            match PointCloud::decode(&ev.data) {
-                Ok(cloud) => {
-                    judge.frame(&cloud);
-                }
-                Err(e) => {
-                    undecodable += 1;
-                    judge.fault(ev.timestamp_us, FaultReason::Undecodable(e.to_string()));
-                }
+        };
+        events += 1;
+        // The watchdogs that were due before this event, at their time.
+        while let Some(d) = driver.next_deadline()
+            && d <= ev.timestamp_us
+        {
+            for j in driver.poll(d) {
+                out.judged(&j);
             }
         }
+        last = ev.timestamp_us;
+        for j in driver.message(&ev.channel, &ev.data, ev.timestamp_us) {
+            out.judged(&j);
+        }
     }
+    for j in driver.flush(last) {
+        out.judged(&j);
+    }
+    let c = driver.session().counters();
     eprintln!(
-        "{PROGRAM}: {} frames judged, {} FAULT, {undecodable} undecodable messages",
-        judge.frames, judge.faults
+        "{PROGRAM}: {events} events, {} statuses ({} frames, {} FAULT), {} bytes skipped in {}; inputs {}",
+        c.verdicts,
+        out.frames,
+        out.faults,
+        reader.skipped_bytes(),
+        path.display(),
+        c.summary()
     );
+    if events == 0 {
+        bail!("{} holds no readable event", path.display());
+    }
     Ok(())
 }
 
-/// What the LCM handlers hand to the main loop.
-#[derive(Default)]
-struct Inbox {
-    /// Decoded frames (or the decode error) with their receive time.
-    frames: Vec<(Result<PointCloud, String>, i64)>,
-    angles: Vec<Inclination>,
-    undecodable_angles: u64,
-    received: i64,
-}
+/// What the LCM handler hands to the main loop: (channel, payload, receive time).
+type Inbox = Rc<RefCell<Vec<(String, Vec<u8>, i64)>>>;
 
-fn live(cfg: &Config, cli: &Cli, mut judge: Judge) -> Result<()> {
+fn live(
+    cfg: &DetectorConfig<TunnelFile>,
+    cli: &Cli,
+    mut driver: TunnelDriver,
+    out: &mut Output,
+) -> Result<()> {
+    let file = &cfg.file;
     // Before any thread is started (the signal handler's, LCM's): they inherit the policy.
-    lhd_app::realtime::apply(cfg.timing.realtime_priority, "timing.realtime_priority")?;
-    if cfg.timing.realtime_priority > 0 {
-        tracing::info!(
-            "{PROGRAM}: SCHED_FIFO priority {}",
-            cfg.timing.realtime_priority
-        );
+    let prio = file.program.realtime_priority;
+    lhd_app::realtime::apply(prio, "program.realtime_priority")?;
+    if prio > 0 {
+        tracing::info!("{PROGRAM}: SCHED_FIFO priority {prio}");
     }
     let shutdown = lhd_app::shutdown::Shutdown::install()?;
-    let url = config::large_buffer_url(cli.common.resolve_lcm_url(Some(&cfg.lcm_url)))?;
+    let url = lhd_app::bus::large_buffer_url(cli.common.resolve_lcm_url(Some(&file.lcm_url)))?;
     let lcm = Lcm::new(Some(&url)).with_context(|| format!("creating LCM on {url}"))?;
     tracing::info!(
         "{PROGRAM}: {:?} mode, {} -> {} on {}",
-        cfg.tunnel.mode,
-        cfg.channels.points,
-        cfg.channels.status,
+        file.tunnel.mode,
+        driver.inputs().join(" + "),
+        file.channels.status,
         lcm.url()
     );
-    let inbox = Rc::new(RefCell::new(Inbox::default()));
-    let ib = inbox.clone();
-    let _points = lcm.subscribe_msg::<PointCloud, _>(
-        &regex_literal(&cfg.channels.points),
-        move |_, msg, raw| {
-            let mut ib = ib.borrow_mut();
-            ib.received += 1;
-            ib.frames
-                .push((msg.map_err(|e| e.to_string()), raw.recv_utime));
-        },
-    )?;
-    let _angles = if judge.machine.is_some() {
+    let inbox: Inbox = Rc::default();
+    let mut subs = Vec::new();
+    for channel in driver.inputs() {
         let ib = inbox.clone();
-        Some(lcm.subscribe_msg::<Inclination, _>(
-            &regex_literal(&cfg.channels.angles),
-            move |_, msg, _| {
-                let mut ib = ib.borrow_mut();
-                ib.received += 1;
-                match msg {
-                    Ok(m) => ib.angles.push(m),
-                    Err(_) => ib.undecodable_angles += 1,
-                }
-            },
-        )?)
-    } else {
-        None
-    };
-
-    let period = Duration::from_secs_f64(cfg.timing.lidar_period);
-    let timeout = period.mul_f64(cfg.timing.frame_timeout_periods);
+        subs.push(
+            lcm.subscribe(&lhd_app::bus::channel_regex(&channel), move |m| {
+                ib.borrow_mut()
+                    .push((m.channel.to_owned(), m.data.to_vec(), m.recv_utime));
+            })?,
+        );
+    }
     let mut heartbeat = Heartbeat::new(
         PROGRAM,
-        Duration::from_secs_f64(cfg.timing.heartbeat_period),
+        Duration::from_secs_f64(file.program.heartbeat_period),
     );
     let mut rate = lhd_app::rate::RateMeter::new(Duration::from_secs(5));
-    let mut last_frame = Instant::now();
-    let mut last_fault_tick = Instant::now();
     let mut last_state = State::Fault;
-    let mut undecodable_frames = 0i64;
+    let mut last_frame_at: Option<i64> = None;
     let mut publish_errors = 0i64;
     let mut detail = String::from("waiting for the first frame");
+    let stale_us = (file.timing.lidar_period * file.timing.stale_periods * 1e6) as i64;
+    let publish = |lcm: &Lcm, j: TunnelJudged, hb: &mut Heartbeat, errors: &mut i64| {
+        let mut status = j.status;
+        status.utime = lhd_app::clock::now_utime();
+        match lcm.publish_msg(&file.channels.status, &status) {
+            Ok(()) => hb.published += 1,
+            Err(e) => {
+                *errors += 1;
+                tracing::warn!("publishing {}: {e}", file.channels.status);
+            }
+        }
+        if file.program.publish_labels && j.verdict.source_utime != 0 {
+            let labels = lhd_app::detectors::wire::labelled_cloud(&j.verdict);
+            if let Err(e) = lcm.publish_msg(&file.channels.labels, &labels) {
+                *errors += 1;
+                tracing::warn!("publishing {}: {e}", file.channels.labels);
+            }
+        }
+    };
 
     while !shutdown.requested() {
-        lcm.handle_timeout(Duration::from_millis(20))
+        let now = lhd_app::clock::now_utime();
+        let wait = driver
+            .next_deadline()
+            .map_or(20_000, |d| d.saturating_sub(now).clamp(0, 20_000));
+        lcm.handle_timeout(Duration::from_micros(wait as u64))
             .context("LCM receive")?;
-        let (frames, angles) = {
-            let mut ib = inbox.borrow_mut();
-            heartbeat.received = ib.received;
-            (
-                std::mem::take(&mut ib.frames),
-                std::mem::take(&mut ib.angles),
-            )
-        };
-        for a in &angles {
-            judge.add_angles(a);
+        let messages = std::mem::take(&mut *inbox.borrow_mut());
+        let mut judged = Vec::new();
+        for (channel, data, recv) in &messages {
+            heartbeat.received += 1;
+            judged.extend(driver.message(channel, data, *recv));
         }
-        for (frame, recv_utime) in frames {
-            last_frame = Instant::now();
-            last_fault_tick = last_frame;
-            rate.tick();
-            let status = match frame {
-                Ok(cloud) => {
-                    let (status, result) = judge.frame(&cloud);
-                    if cfg.output.publish_labels {
-                        let labels = output::labelled_cloud(&cloud, &result);
-                        if let Err(e) = lcm.publish_msg(&cfg.channels.labels, &labels) {
-                            publish_errors += 1;
-                            tracing::warn!("publishing {}: {e}", cfg.channels.labels);
-                        }
-                    }
-                    status
-                }
-                Err(e) => {
-                    undecodable_frames += 1;
-                    heartbeat.dropped += 1;
-                    tracing::warn!("undecodable message on {}: {e}", cfg.channels.points);
-                    judge.fault(recv_utime, FaultReason::Undecodable(e))
-                }
-            };
-            last_state = State::from_i8(status.state).unwrap_or(State::Fault);
-            detail = if status.fault_reason.is_empty() {
-                format!("{} clearance {:.3} m", last_state, status.clearance)
-            } else {
-                format!("FAULT: {}", status.fault_reason)
-            };
-            match lcm.publish_msg(&cfg.channels.status, &status) {
-                Ok(()) => heartbeat.published += 1,
-                Err(e) => {
-                    publish_errors += 1;
-                    tracing::warn!("publishing {}: {e}", cfg.channels.status);
-                }
+        judged.extend(driver.poll(lhd_app::clock::now_utime()));
+        for j in judged {
+            out.judged(&j);
+            if j.verdict.source_utime != 0 {
+                rate.tick();
+                last_frame_at = Some(j.verdict.received);
             }
+            last_state = j.verdict.result.state;
+            detail = match &j.verdict.result.fault {
+                None => format!(
+                    "{} clearance {:.3} m",
+                    last_state, j.verdict.result.clearance
+                ),
+                Some(f) => format!("FAULT: {f}"),
+            };
+            publish(&lcm, j, &mut heartbeat, &mut publish_errors);
         }
-        // Silence: FAULT every period once three periods have passed without a frame.
-        let now = Instant::now();
-        if now.duration_since(last_frame) >= timeout
-            && now.duration_since(last_fault_tick) >= period
-        {
-            last_fault_tick = now;
-            let age_ms = now.duration_since(last_frame).as_millis() as i64;
-            let status = judge.fault(0, FaultReason::NoFrame { age_ms });
-            last_state = State::Fault;
-            detail = status.fault_reason.clone();
-            match lcm.publish_msg(&cfg.channels.status, &status) {
-                Ok(()) => heartbeat.published += 1,
-                Err(e) => {
-                    publish_errors += 1;
-                    tracing::warn!("publishing {}: {e}", cfg.channels.status);
-                }
-            }
-        }
-        let health = if now.duration_since(last_frame) >= timeout {
+        let now = lhd_app::clock::now_utime();
+        let health = if last_frame_at.is_none_or(|t| now - t >= stale_us) {
             Health::Fault
         } else if last_state == State::Fault {
             Health::Degraded
         } else {
             Health::Ok
         };
-        heartbeat.set_counter("frames", judge.frames as i64);
-        heartbeat.set_counter("faults", judge.faults as i64);
-        heartbeat.set_counter("undecodable_frames", undecodable_frames);
-        heartbeat.set_counter(
-            "undecodable_angles",
-            inbox.borrow().undecodable_angles as i64,
-        );
+        let c = driver.session().counters();
+        heartbeat.dropped = c.streams.iter().map(|(_, s)| s.rejected() as i64).sum();
+        heartbeat.set_counter("frames", out.frames as i64);
+        heartbeat.set_counter("faults", out.faults as i64);
+        for (stream, s) in &c.streams {
+            heartbeat.set_counter(&format!("{}_rejected", stream.name()), s.rejected() as i64);
+            heartbeat.set_counter(
+                &format!("{}_undecodable", stream.name()),
+                s.undecodable as i64,
+            );
+        }
         heartbeat.set_counter("publish_errors", publish_errors);
         if let Err(e) = heartbeat.publish_if_due(&lcm, health, &detail, rate.rate_hz()) {
             tracing::warn!("publishing the heartbeat: {e}");
         }
     }
+    drop(subs);
+    let c = driver.session().counters();
     eprintln!(
-        "{PROGRAM}: stopped after {} frames ({} FAULT, {undecodable_frames} undecodable)",
-        judge.frames, judge.faults
+        "{PROGRAM}: stopped after {} frames ({} FAULT statuses); inputs {}",
+        out.frames,
+        out.faults,
+        c.summary()
     );
     Ok(())
-}
-
-/// A channel name as an LCM (POSIX extended) regex matching exactly that name.
-fn regex_literal(name: &str) -> String {
-    let mut s = String::with_capacity(name.len() + 4);
-    for c in name.chars() {
-        if "\\.^$|?*+()[]{}".contains(c) {
-            s.push('\\');
-        }
-        s.push(c);
-    }
-    s
 }

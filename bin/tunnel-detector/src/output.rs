@@ -1,55 +1,42 @@
-//! Conversions between messages and the detector's plain types, JSON lines and PLY files.
+//! What the program prints and writes besides its statuses: JSON lines and PLY files.
 
 use std::io::Write;
 use std::path::Path;
 
 use anyhow::{Context, Result};
+use lhd_app::detectors::TunnelJudged;
 use lhd_detection::tunnel::TunnelResult;
-use lhd_msgs::{CollisionStatus, PointCloud};
 use serde_json::json;
-
-/// The labelled downsampled cloud of a result (`point_cloud_t` with label and role).
-pub fn labelled_cloud(src: &PointCloud, r: &TunnelResult) -> PointCloud {
-    let n = r.voxels.len();
-    PointCloud {
-        utime: src.utime,
-        seq: src.seq,
-        frame: src.frame.clone(),
-        num_points: n as i32,
-        x: r.voxels.iter().map(|p| p[0]).collect(),
-        y: r.voxels.iter().map(|p| p[1]).collect(),
-        z: r.voxels.iter().map(|p| p[2]).collect(),
-        num_intensity: 0,
-        intensity: Vec::new(),
-        num_labels: if r.labels.len() == n { n as i32 } else { 0 },
-        label: if r.labels.len() == n {
-            r.labels
-                .iter()
-                .map(|&l| l.clamp(-1, i16::MAX as i32) as i16)
-                .collect()
-        } else {
-            Vec::new()
-        },
-        num_roles: if r.roles.len() == n { n as i32 } else { 0 },
-        role: if r.roles.len() == n {
-            r.roles.iter().map(|x| x.as_i8()).collect()
-        } else {
-            Vec::new()
-        },
-    }
-}
 
 fn state_name(s: i8) -> &'static str {
     lhd_detection::State::from_i8(s).map_or("?", |s| s.name())
 }
 
-/// One JSON line for a judged frame.
-pub fn json_line(cloud: &PointCloud, s: &CollisionStatus, r: &TunnelResult) -> String {
+/// One JSON line for a status (a judged frame, or a FAULT that is not one: an undecodable
+/// message, a silent LiDAR).
+pub fn json_line(j: &TunnelJudged) -> String {
+    let s = &j.status;
+    let v = &j.verdict;
+    let r = &v.result;
+    if v.source_utime == 0 {
+        return json!({
+            "seq": serde_json::Value::Null,
+            "utime": s.utime,
+            "sensor": v.sensor,
+            "state": state_name(s.state),
+            "clearance": serde_json::Value::Null,
+            "fault_reason": s.fault_reason,
+        })
+        .to_string();
+    }
     let c = &r.counts;
     let t = &r.times;
     json!({
-        "seq": cloud.seq,
-        "utime": cloud.utime,
+        "seq": v.seq,
+        "utime": v.source_utime,
+        "sensor": v.sensor,
+        "received": v.received,
+        "judged": v.judged,
         "state": state_name(s.state),
         "clearance": r.clearance,
         "voxel_clearance": r.voxel_clearance,
@@ -87,18 +74,6 @@ pub fn json_line(cloud: &PointCloud, s: &CollisionStatus, r: &TunnelResult) -> S
             "hidden": t.hidden_us,
             "total": t.total_us,
         },
-    })
-    .to_string()
-}
-
-/// One JSON line for a FAULT that is not a frame (undecodable input, silence).
-pub fn json_fault(s: &CollisionStatus) -> String {
-    json!({
-        "seq": serde_json::Value::Null,
-        "utime": s.source_utime,
-        "state": state_name(s.state),
-        "clearance": serde_json::Value::Null,
-        "fault_reason": s.fault_reason,
     })
     .to_string()
 }

@@ -1,15 +1,16 @@
 //! The detector on the simulator's frames (crate `lhd-sim`, `config/sim.toml`, the shipped
-//! scenarios), judged frame by frame against the simulator's exact truth, in both segmentation
-//! modes: the paper's three wall scenarios and the near-contact pass.
+//! scenarios), through the program's own path (the simulated publishers' messages, delayed as on
+//! the bus, into the detector's driver and session with the shipped `config/tunnel-detector.toml`),
+//! judged frame by frame against the simulator's exact truth, in both segmentation modes: the
+//! paper's three wall scenarios and the near-contact pass.
 
 use std::path::Path;
 
+use lhd_app::detectors::{DetectorConfig, TunnelDriver, TunnelFile, load_detector};
 use lhd_detection::State;
-use lhd_detection::tunnel::{
-    BucketPose, MachineModel, Mode, TunnelConfig, TunnelDetector, TunnelResult,
-};
-use lhd_kinematics::{Inclinations, MachineConfig};
-use lhd_sim::{Scenario, ScenarioFile, SimConfig, Simulation};
+use lhd_detection::tunnel::{TunnelConfig, TunnelResult};
+use lhd_sim::{Scenario, ScenarioFile, SimConfig, Simulation, Timeline};
+use lhd_sim_wire::{Feed, Streams, Transport};
 
 fn config_dir() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../config"))
@@ -25,43 +26,59 @@ type Row = (f64, f64, String, TunnelResult, TunnelResult);
 
 /// Per frame: (t, truth clearance, nearest part, paper result, kinematic result), with the
 /// shipped configuration.
-fn run(scenario: &str, every: usize) -> Vec<Row> {
-    run_with(scenario, every, read("sim.toml"), read("machine.toml"))
+fn run(scenario: &str) -> Vec<Row> {
+    run_with(scenario, read("sim.toml"), &[])
 }
 
-/// [`run`] with the simulator's and the machine model's configuration given.
-fn run_with(scenario: &str, every: usize, cfg: SimConfig, machine: MachineConfig) -> Vec<Row> {
+fn driver(sets: &[String]) -> TunnelDriver {
+    let cfg: DetectorConfig<TunnelFile> =
+        load_detector(&config_dir().join("tunnel-detector.toml"), sets, None).unwrap();
+    TunnelDriver::new(&cfg.file, &cfg.machine).unwrap()
+}
+
+/// [`run`] with the simulator's configuration and `--set` overrides of the detector's files.
+fn run_with(scenario: &str, cfg: SimConfig, sets: &[String]) -> Vec<Row> {
     let file: ScenarioFile = read(&format!("scenarios/{scenario}.toml"));
     let sc = Scenario::new(file, cfg.scene.truck_pose).unwrap();
     let sim = Simulation::new(cfg, sc, 7).unwrap();
-    let model = MachineModel::from_config(&machine).unwrap();
-    let paper = TunnelDetector::new(TunnelConfig {
-        mode: Mode::Paper,
-        ..TunnelConfig::default()
-    })
-    .unwrap();
-    let kin = TunnelDetector::new(TunnelConfig::default()).unwrap();
-    let period = sim.lidar_period();
-    let n = (sim.duration() / period).floor() as usize;
-    let mut out = Vec::new();
-    for k in (0..=n).step_by(every) {
-        let t = k as f64 * period;
-        let frame = sim.lidar_frame(t);
-        let tt = sim.truth(t).tunnel;
-        let truth = tt.distance;
-        let s = sim.inclinations(t);
-        let incl = Inclinations {
-            boom: s.boom,
-            bucket: s.bucket,
-            chassis_pitch: s.pitch,
-            chassis_roll: s.roll,
-        };
-        let p = paper.judge(&frame.points, BucketPose::NotUsed);
-        let prediction = model.predict(&incl).unwrap();
-        let q = kin.judge(&frame.points, BucketPose::Predicted(&prediction));
-        out.push((t, truth, tt.part, p, q));
+    let mut paper_sets = sets.to_vec();
+    paper_sets.push("tunnel.mode=paper".into());
+    let mut paper = driver(&paper_sets);
+    let mut kin = driver(sets);
+    let tl = Timeline::new(1_700_000_000_000_000, sim.duration(), false);
+    let streams = Streams {
+        clouds: true,
+        cloud_window: None,
+        angles: true,
+        poses: false,
+        truth: false,
+    };
+    let transport = Transport {
+        lidar_delay: 0.002,
+        angle_delay: 0.0002,
+        ..Transport::ideal()
+    };
+    let (mut p_out, mut k_out) = (Vec::new(), Vec::new());
+    for ev in Feed::new(&sim, tl, streams, transport, 100_000).unwrap() {
+        p_out.extend(paper.message(ev.channel, &ev.data, ev.arrival));
+        k_out.extend(kin.message(ev.channel, &ev.data, ev.arrival));
     }
-    out
+    k_out.extend(kin.flush(tl.start_utime + tl.duration_us + 10_000));
+    assert_eq!(
+        p_out.len(),
+        k_out.len(),
+        "one verdict per frame in each mode"
+    );
+    p_out
+        .into_iter()
+        .zip(k_out)
+        .map(|(p, k)| {
+            assert_eq!(p.verdict.source_utime, k.verdict.source_utime);
+            let t = tl.scenario_time(p.verdict.source_utime);
+            let tt = sim.truth(t).tunnel;
+            (t, tt.distance, tt.part, p.verdict.result, k.verdict.result)
+        })
+        .collect()
 }
 
 /// The state the truth calls for, or `None` within `tol` of a threshold (either side is right).
@@ -120,8 +137,9 @@ fn misses_and_false_alarms(
     (miss, false_alarm)
 }
 
-/// The kinematic mode on a wall scenario: no miss, and false alarms only near the threshold.
-fn assert_kinematic_judges_the_wall(name: &str, rows: &[Row]) {
+/// The kinematic mode on a wall scenario: no miss, false alarms only near the threshold and at
+/// most `max_false_alarms` of the frames.
+fn assert_kinematic_judges_the_wall(name: &str, rows: &[Row], max_false_alarms: usize) {
     let (miss, fa) = misses_and_false_alarms(rows, |r| &r.4);
     eprintln!("{name}: kinematic misses at {miss:?}, false alarms at {fa:?}");
     assert!(
@@ -130,9 +148,10 @@ fn assert_kinematic_judges_the_wall(name: &str, rows: &[Row]) {
     );
     // The wall beside the bucket is hidden from the LiDAR, and the rock continued into that
     // shadow is read conservatively (its margin grows with the wall's roughness and how far it
-    // is carried): some of the 41 judged frames (truth 0.22 m) go to COLLISION (6 of wall_left,
-    // 11 of wall_right, 7 of wall_left with the tilted mount, on 2026-12-21), but never where
-    // the truth is 0.1 m or more above the threshold. lhd-eval measures the false-alarm rate over the whole suite.
+    // is carried): of the 201 frames (truth 0.22 m beside the wall) 36 of wall_left, 57 of
+    // wall_right and 33 of wall_left with the tilted mount go to COLLISION (2026-12-21, through
+    // the driver), never where the truth is 0.1 m or more above the threshold. The bounds are
+    // those counts and 10 % more: a change that raises the false alarms fails here.
     let th = lhd_detection::Thresholds::default();
     let far: Vec<f64> = rows
         .iter()
@@ -140,25 +159,43 @@ fn assert_kinematic_judges_the_wall(name: &str, rows: &[Row]) {
         .map(|r| r.0)
         .collect();
     assert!(
-        far.is_empty() && fa.len() <= rows.len() / 2,
-        "{name}: kinematic false alarms at t = {fa:?}, 0.1 m or more above the threshold at {far:?}"
+        far.is_empty(),
+        "{name}: kinematic false alarms 0.1 m or more above the threshold at t = {far:?}"
+    );
+    assert!(
+        fa.len() <= max_false_alarms,
+        "{name}: {} kinematic false alarms (at most {max_false_alarms}) at t = {fa:?}",
+        fa.len()
     );
 }
 
 #[test]
 fn paper_scenarios_one_and_three_walls_are_judged_frame_by_frame() {
-    for name in ["wall_left", "wall_right"] {
-        let rows = run(name, 5);
+    // (scenario, most kinematic false alarms, paper misses measured on 2026-12-21).
+    for (name, max_fa, paper_misses) in [("wall_left", 40, 8), ("wall_right", 63, 15)] {
+        let rows = run(name);
+        assert_eq!(rows.len(), 201, "{name}: every frame of the 20 s scenario");
         report(name, &rows);
-        assert_kinematic_judges_the_wall(name, &rows);
+        assert_kinematic_judges_the_wall(name, &rows, max_fa);
+        // The paper's segmentation misses where the bucket, raised beside the wall, merges
+        // into the wall's cluster: on these very frames, by this many (within two).
         let (miss, fa) = misses_and_false_alarms(&rows, |r| &r.3);
         eprintln!("{name}: paper misses at {miss:?}, false alarms at {fa:?}");
+        assert!(
+            miss.len().abs_diff(paper_misses) <= 2,
+            "{name}: the paper mode missed {} frames (measured {paper_misses}) at t = {miss:?}",
+            miss.len()
+        );
+        assert!(
+            miss.iter().all(|t| (9.5..14.5).contains(t)),
+            "{name}: {miss:?}"
+        );
     }
 }
 
 #[test]
 fn paper_scenario_two_centre_is_judged_where_the_nearest_surface_is_visible() {
-    let rows = run("wall_centre", 5);
+    let rows = run("wall_centre");
     report("wall_centre", &rows);
     // With the boom down (t < 2 s, t > 18 s) the nearest surface is the floor under the bucket,
     // hidden from the LiDAR by the bucket: the paper's mode cannot see it. Judged here: the
@@ -174,7 +211,7 @@ fn paper_scenario_two_centre_is_judged_where_the_nearest_surface_is_visible() {
 
 #[test]
 fn near_contact_shows_the_paper_modes_failure_and_the_kinematic_modes_alarm() {
-    let rows = run("near_contact", 2);
+    let rows = run("near_contact");
     report("near_contact", &rows);
     let close: Vec<_> = rows.iter().filter(|r| r.1 < 0.1).collect();
     assert!(close.len() >= 4);
@@ -222,13 +259,17 @@ fn a_tilted_lidar_mount_means_the_same_to_the_simulator_and_the_machine_model() 
     let rpy = [0.04, 0.15, -0.06];
     let mut cfg: SimConfig = read("sim.toml");
     cfg.lidar.rpy = rpy;
-    let mut machine: MachineConfig = read("machine.toml");
-    machine.lidar_mount.rpy = rpy;
-    assert_eq!(machine.lidar_mount.position, cfg.lidar.position);
+    let sets = vec![format!("machine.lidars.0.rpy={rpy:?}")];
+    let machine =
+        load_detector::<TunnelFile>(&config_dir().join("tunnel-detector.toml"), &sets, None)
+            .unwrap()
+            .machine;
+    assert_eq!(machine.lidars[0].rpy, rpy);
+    assert_eq!(machine.lidars[0].position, cfg.lidar.position);
 
     // The transforms themselves.
     let sim_mount = lhd_sim::lidar::Lidar::new(&cfg.lidar).mount();
-    let model_mount = machine.lidar_mount.t_bl().unwrap();
+    let model_mount = machine.lidars[0].t_bl().unwrap();
     assert!(
         (sim_mount.to_homogeneous() - model_mount.to_homogeneous()).amax() < 1e-12,
         "simulator {sim_mount} vs machine model {model_mount}"
@@ -237,7 +278,7 @@ fn a_tilted_lidar_mount_means_the_same_to_the_simulator_and_the_machine_model() 
     assert!((sim_mount.rotation * nalgebra::Vector3::x()).z < -0.1);
 
     // And the detector on the frames: the bucket is seen every frame, no alarm is missed.
-    let rows = run_with("wall_left", 5, cfg, machine);
+    let rows = run_with("wall_left", cfg, &sets);
     report("wall_left tilted", &rows);
     for r in &rows {
         assert!(
@@ -249,5 +290,5 @@ fn a_tilted_lidar_mount_means_the_same_to_the_simulator_and_the_machine_model() 
             r.4.fault
         );
     }
-    assert_kinematic_judges_the_wall("wall_left, tilted mount", &rows);
+    assert_kinematic_judges_the_wall("wall_left, tilted mount", &rows, 37);
 }

@@ -77,7 +77,7 @@ pub fn load_str<T: DeserializeOwned>(text: &str, source: &str, overrides: &[Stri
 /// `deny_unknown_fields` then rejects a key that does not exist.
 pub fn apply_override(table: &mut toml::Table, spec: &str) -> Result<()> {
     let Some((key, raw)) = spec.split_once('=') else {
-        bail!("expected KEY=VALUE, e.g. detector.threshold=0.12");
+        bail!("expected KEY=VALUE, e.g. tunnel.thresholds.collision=0.12");
     };
     let key = key.trim();
     if key.is_empty() || key.split('.').any(|p| p.trim().is_empty()) {
@@ -88,7 +88,8 @@ pub fn apply_override(table: &mut toml::Table, spec: &str) -> Result<()> {
     let (last, parents) = parts.split_last().expect("non-empty");
     let mut cur = table;
     let mut walked = String::new();
-    for p in parents {
+    let mut rest = parents.iter().peekable();
+    while let Some(p) = rest.next() {
         if !walked.is_empty() {
             walked.push('.');
         }
@@ -96,6 +97,24 @@ pub fn apply_override(table: &mut toml::Table, spec: &str) -> Result<()> {
         let entry = cur
             .entry(p.to_string())
             .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        // An array of tables is entered by index: `lidars.0.position=...`.
+        let entry = match entry {
+            toml::Value::Array(items) => {
+                let Some(ix) = rest.next() else {
+                    bail!("`{walked}` is an array; give an index, e.g. `{walked}.0.KEY`");
+                };
+                let len = items.len();
+                let i: usize = ix.parse().map_err(|_| {
+                    anyhow::anyhow!("`{walked}` is an array: `{ix}` is not an index")
+                })?;
+                walked.push('.');
+                walked.push_str(ix);
+                items.get_mut(i).ok_or_else(|| {
+                    anyhow::anyhow!("`{walked}`: index {i} beyond the {len} element(s)")
+                })?
+            }
+            other => other,
+        };
         cur = match entry {
             toml::Value::Table(t) => t,
             other => bail!("`{walked}` is a {}, not a table", other.type_str()),
@@ -115,6 +134,107 @@ pub fn apply_override(table: &mut toml::Table, spec: &str) -> Result<()> {
     }
     cur.insert(last.to_string(), value);
     Ok(())
+}
+
+/// Checks a documented TOML file: wherever the comment lines directly above a `key = value`
+/// line (or the comment after it on the same line) say `default X`, `X` must be that value (one
+/// of them, when the block documents several keys).
+/// Returns the first disagreement as "line N: key = V, documented default X".
+pub fn check_documented_defaults(text: &str) -> std::result::Result<(), String> {
+    let mut comments = String::new();
+    for (n, line) in text.lines().enumerate() {
+        let t = line.trim();
+        if let Some(c) = t.strip_prefix('#') {
+            comments.push_str(c);
+            comments.push(' ');
+            continue;
+        }
+        if t.is_empty() || t.starts_with('[') {
+            comments.clear();
+            continue;
+        }
+        let Some((key, rhs)) = t.split_once('=') else {
+            comments.clear();
+            continue;
+        };
+        let key = key.trim();
+        // The value is what parses as TOML before an inline comment.
+        let (value, trailing) = split_value_comment(rhs);
+        let doc = format!("{comments} {trailing}");
+        comments.clear();
+        let Some(value) = value else { continue };
+        // A block that documents several keys at once names several defaults: the value must
+        // be one of them.
+        let documented = documented_defaults(&doc);
+        if !documented.is_empty() && !documented.iter().any(|d| same_value(d, &value)) {
+            let list: Vec<String> = documented.iter().map(|d| d.to_string()).collect();
+            return Err(format!(
+                "line {}: {key} = {value}, documented default {}",
+                n + 1,
+                list.join(" or ")
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn split_value_comment(rhs: &str) -> (Option<toml::Value>, &str) {
+    // The longest prefix that is a TOML value, the rest after a '#' as the comment.
+    for (i, _) in rhs
+        .match_indices('#')
+        .chain(std::iter::once((rhs.len(), "")))
+    {
+        if let Ok(mut t) = toml::from_str::<toml::Table>(&format!("v = {}", &rhs[..i]))
+            && let Some(v) = t.remove("v")
+        {
+            return (Some(v), rhs.get(i + 1..).unwrap_or(""));
+        }
+    }
+    (None, "")
+}
+
+fn documented_defaults(doc: &str) -> Vec<toml::Value> {
+    let lower = doc.to_ascii_lowercase();
+    let mut out = Vec::new();
+    for (at, _) in lower.match_indices("default ") {
+        let after = &doc[at + "default ".len()..];
+        // The longest prefix that is a TOML value followed by a separator.
+        let mut best = None;
+        for (end, c) in after.char_indices() {
+            if matches!(c, ')' | ',' | ';' | ':' | '.' | ' ') {
+                let cand = after[..end].trim();
+                if cand.is_empty() {
+                    continue;
+                }
+                if let Ok(mut t) = toml::from_str::<toml::Table>(&format!("v = {cand}"))
+                    && let Some(v) = t.remove("v")
+                {
+                    let next = after[end..].chars().next().unwrap_or(' ');
+                    // A '.' right after digits may be a decimal point: the longer parse wins.
+                    if !(next == '.' && after[end + 1..].starts_with(|d: char| d.is_ascii_digit()))
+                    {
+                        best = Some(v);
+                    }
+                }
+            }
+        }
+        if let Some(v) = best {
+            out.push(v);
+        }
+    }
+    out
+}
+
+fn same_value(a: &toml::Value, b: &toml::Value) -> bool {
+    use toml::Value::{Array, Float, Integer};
+    match (a, b) {
+        (Integer(x), Float(y)) | (Float(y), Integer(x)) => (*x as f64) == *y,
+        (Float(x), Float(y)) => x == y,
+        (Array(x), Array(y)) => {
+            x.len() == y.len() && x.iter().zip(y).all(|(p, q)| same_value(p, q))
+        }
+        _ => a == b,
+    }
 }
 
 fn parse_value(raw: &str) -> toml::Value {
@@ -234,5 +354,31 @@ enabled = true
         let e = load::<Cfg>(&dir.path().join("nope.toml"), &[]).unwrap_err();
         assert!(format!("{e:#}").contains("nope.toml"));
         assert!(default_path("surely-not-a-config-file.toml").is_err());
+    }
+
+    #[test]
+    fn documented_defaults_are_checked() {
+        let ok = "# Range (paper: 7.0; default 8.5: the bucket's front).\nmax_range = 8.5\n\
+                  # Mode (default \"kinematic\").\nmode = \"kinematic\"\n\
+                  x = 0.1  # step (default 0.1, i.e. 10 Hz)\n\
+                  # Arms: width (default 0.3), thickness (default 0.35).\nwidth = 0.3\n\
+                  # Corner (default [-2.0, 0.0, 2.6]).\np = [-2, 0.0, 2.6]\n";
+        assert_eq!(check_documented_defaults(ok), Ok(()));
+        let bad = "[tunnel]\n# Range filter (paper: 7.0; default 7.0).\nmax_range = 8.5\n";
+        let e = check_documented_defaults(bad).unwrap_err();
+        assert!(e.starts_with("line 3: max_range = 8.5"), "{e}");
+        let bad_trailing = "eps = 0.2 # radius (default 0.11)\n";
+        assert!(check_documented_defaults(bad_trailing).is_err());
+    }
+
+    #[test]
+    fn arrays_of_tables_are_overridden_by_index() {
+        let mut t: toml::Table =
+            toml::from_str("[[lidars]]\nid = \"a\"\nx = 1.0\n[[lidars]]\nid = \"b\"\nx = 2.0\n")
+                .unwrap();
+        apply_override(&mut t, "lidars.1.x=3").unwrap();
+        assert_eq!(t["lidars"][1]["x"].as_float(), Some(3.0));
+        assert!(apply_override(&mut t, "lidars.2.x=3").is_err());
+        assert!(apply_override(&mut t, "lidars.x=3").is_err());
     }
 }

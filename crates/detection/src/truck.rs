@@ -22,11 +22,9 @@
 //! bucket both joint-angle solutions can lie within the limits. The detector then checks every
 //! solution and reports the worst (smallest clearance), never a guess.
 //!
-//! **FAULT** (never CLEAR when the detector does not know): no angle sample, a stale one, a
-//! sensor status that is not OK (DEGRADED is accepted only with `accept_degraded_sensors`), an
-//! inclination no joint angle within the limits explains, a tilt beyond the limit, non-finite
-//! values; no truck pose, a stale one, status LOST (UNCERTAIN only with
-//! `accept_uncertain_truck_pose`), a non-finite pose.
+//! **FAULT** here: an inclination no joint angle within the limits explains, a tilt beyond the
+//! limit, non-finite values, a failed distance query. Missing, stale and badly stamped inputs and
+//! sensor statuses are the [`crate::session::TruckSession`]'s.
 
 use lhd_geometry::exact::{ConvexShape, signed_distance_convex_obb};
 use lhd_geometry::truck::{TruckConfig, TruckModel};
@@ -37,7 +35,8 @@ use lhd_kinematics::{
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
 use serde::Deserialize;
 
-use crate::state::{Freshness, State, Thresholds, ThresholdsError};
+use crate::fault::FaultReason;
+use crate::state::{State, Thresholds, ThresholdsError};
 
 /// Which box wraps the bucket for the SAT.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -64,37 +63,19 @@ pub enum TruckPoseSource {
     },
 }
 
-/// The detector's tunables (`config/truck-detector.toml` `[detector]`).
+/// The detector's tunables (`[truck]` of `config/truck-detector.toml`).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TruckDetectorConfig {
-    /// COLLISION below this clearance, metres (the paper's 0.15).
-    pub collision_threshold: f64,
-    /// WARNING below this clearance, metres.
-    pub warning_distance: f64,
+    /// COLLISION below `collision` (the paper's 0.15 m), WARNING below `warning`.
+    pub thresholds: Thresholds,
     /// Subtracted from the exact clearance before the thresholds, metres: the error of the
     /// kinematic chain (inclinometer noise and quantum, what remains of their lag, calibration).
-    /// Default 0.02.
-    #[serde(default = "default_clearance_margin")]
     pub clearance_margin: f64,
-    /// Expected period of the angle samples, seconds (50 Hz: 0.02).
-    pub angle_period_s: f64,
-    /// Expected period of the truck pose messages, seconds.
-    pub truck_pose_period_s: f64,
-    /// Inputs older than this many expected periods are stale (FAULT).
-    pub stale_periods: f64,
     /// Which bucket box the SAT uses.
     pub bucket_box: BucketBox,
-    /// Accept sensors reporting DEGRADED (usable but out of spec).
-    pub accept_degraded_sensors: bool,
-    /// Accept truck poses reporting UNCERTAIN.
-    pub accept_uncertain_truck_pose: bool,
     /// Truck pose source.
     pub truck_pose: TruckPoseSource,
-}
-
-fn default_clearance_margin() -> f64 {
-    0.02
 }
 
 /// Why a configuration was rejected.
@@ -112,47 +93,6 @@ pub enum TruckDetectorError {
     /// Another value.
     #[error("invalid truck detector configuration: {0}")]
     Config(String),
-}
-
-/// A sensor's self-reported status (`inclination_t::STATUS_*`, `truck_pose_t::STATUS_*`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SensorStatus {
-    /// Good.
-    Ok,
-    /// Usable, out of spec (inclinometer DEGRADED, truck pose UNCERTAIN).
-    Degraded,
-    /// Do not use (FAILED, LOST).
-    Failed,
-    /// Silent.
-    NoData,
-    /// A value this program does not know.
-    Unknown(i8),
-}
-
-/// One inclination sample with its sensors' statuses.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct AngleSample {
-    /// What the inclinometers read (offsets included).
-    pub inclinations: Inclinations,
-    /// Boom sensor status.
-    pub boom_status: SensorStatus,
-    /// Bucket sensor status.
-    pub bucket_status: SensorStatus,
-    /// Chassis sensor status.
-    pub chassis_status: SensorStatus,
-    /// Sample time, microseconds.
-    pub stamp_us: i64,
-}
-
-/// One truck pose: `T_BT`, the truck frame in B.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TruckPoseSample {
-    /// Truck frame in B.
-    pub t_bt: Isometry3<f64>,
-    /// The estimator's status.
-    pub status: SensorStatus,
-    /// Estimate time, microseconds.
-    pub stamp_us: i64,
 }
 
 /// The detector's verdict on one angle sample.
@@ -183,8 +123,8 @@ pub struct TruckVerdict {
     pub joint_angles: Option<JointAngles>,
     /// How many joint-angle solutions the inclinations allowed (0 in FAULT before kinematics).
     pub candidates: usize,
-    /// Why the state is FAULT; empty otherwise.
-    pub fault_reason: String,
+    /// Why the state is FAULT; `None` otherwise.
+    pub fault: Option<FaultReason>,
     /// Stamp of the angle sample judged (0 when there was none).
     pub source_stamp_us: i64,
 }
@@ -195,7 +135,7 @@ fn nan_point() -> Point3<f64> {
 
 impl TruckVerdict {
     /// A FAULT verdict with its reason.
-    pub fn fault(reason: String, source_stamp_us: i64) -> TruckVerdict {
+    pub fn fault(reason: FaultReason, source_stamp_us: i64) -> TruckVerdict {
         TruckVerdict {
             state: State::Fault,
             clearance: f64::NAN,
@@ -208,19 +148,17 @@ impl TruckVerdict {
             tooth_tip: nan_point(),
             joint_angles: None,
             candidates: 0,
-            fault_reason: reason,
+            fault: Some(reason),
             source_stamp_us,
         }
     }
 }
 
-/// The bucket-vs-truck detector.
+/// The bucket-vs-truck detector: the geometry of one judgement. What arrives when, and whether
+/// it is fresh, is the [`crate::session::TruckSession`]'s business.
 #[derive(Debug, Clone)]
 pub struct TruckDetector {
     cfg: TruckDetectorConfig,
-    thresholds: Thresholds,
-    angle_fresh: Freshness,
-    pose_fresh: Freshness,
     device: WorkingDevice,
     truck: TruckModel,
     hull: ConvexShape,
@@ -238,22 +176,6 @@ pub fn unit_quaternion(q: [f64; 4]) -> Option<UnitQuaternion<f64>> {
     Some(UnitQuaternion::from_quaternion(quat))
 }
 
-fn status_problem(
-    name: &str,
-    s: SensorStatus,
-    accept_degraded: bool,
-    degraded_word: &str,
-) -> Option<String> {
-    match s {
-        SensorStatus::Ok => None,
-        SensorStatus::Degraded if accept_degraded => None,
-        SensorStatus::Degraded => Some(format!("{name} status {degraded_word}")),
-        SensorStatus::Failed => Some(format!("{name} status FAILED")),
-        SensorStatus::NoData => Some(format!("{name} status NO_DATA")),
-        SensorStatus::Unknown(v) => Some(format!("{name} status unknown ({v})")),
-    }
-}
-
 impl TruckDetector {
     /// Validates everything and builds the detector.
     pub fn new(
@@ -261,18 +183,7 @@ impl TruckDetector {
         device: WorkingDeviceConfig,
         truck: &TruckConfig,
     ) -> Result<TruckDetector, TruckDetectorError> {
-        let thresholds = Thresholds::new(cfg.collision_threshold, cfg.warning_distance)?;
-        for (name, v) in [
-            ("angle_period_s", cfg.angle_period_s),
-            ("truck_pose_period_s", cfg.truck_pose_period_s),
-            ("stale_periods", cfg.stale_periods),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(TruckDetectorError::Config(format!(
-                    "{name} must be > 0, got {v}"
-                )));
-            }
-        }
+        cfg.thresholds.validate()?;
         if !(cfg.clearance_margin.is_finite() && cfg.clearance_margin >= 0.0) {
             return Err(TruckDetectorError::Config(format!(
                 "clearance_margin must be finite and >= 0, got {}",
@@ -302,9 +213,6 @@ impl TruckDetector {
         let truck = TruckModel::from_config(truck)?;
         let hull = ConvexShape::from_points(device.key_points_local())?;
         Ok(TruckDetector {
-            angle_fresh: Freshness::from_periods(cfg.angle_period_s, cfg.stale_periods),
-            pose_fresh: Freshness::from_periods(cfg.truck_pose_period_s, cfg.stale_periods),
-            thresholds,
             cfg,
             device,
             truck,
@@ -320,7 +228,7 @@ impl TruckDetector {
 
     /// The thresholds in force.
     pub fn thresholds(&self) -> Thresholds {
-        self.thresholds
+        self.cfg.thresholds
     }
 
     /// The working device.
@@ -333,19 +241,9 @@ impl TruckDetector {
         &self.truck
     }
 
-    /// Age limit of the angle samples, microseconds.
-    pub fn angle_max_age_us(&self) -> i64 {
-        self.angle_fresh.max_age_us
-    }
-
-    /// Age limit of the truck poses, microseconds (irrelevant for a fixed pose).
-    pub fn truck_pose_max_age_us(&self) -> i64 {
-        self.pose_fresh.max_age_us
-    }
-
-    /// True when the truck pose is fixed by configuration.
-    pub fn has_fixed_truck_pose(&self) -> bool {
-        self.fixed_pose.is_some()
+    /// The truck's pose in B when the configuration fixes it.
+    pub fn fixed_truck_pose(&self) -> Option<Isometry3<f64>> {
+        self.fixed_pose
     }
 
     /// The bucket box of kind `kind` for bucket frame `k` (in B).
@@ -369,59 +267,41 @@ impl TruckDetector {
         }
     }
 
-    /// Judges one angle sample against the latest truck pose at time `now_us`.
-    /// `angles` is the latest sample (or `None` if none arrived yet), `truck_pose` the latest
-    /// truck pose (ignored with a fixed pose).
+    /// A FAULT verdict for a sample whose truck is unknown (`reason`): the bucket's pose is, so
+    /// the tooth tip is reported when the inclinations have one joint-angle solution.
+    pub fn fault_with_bucket(
+        &self,
+        reason: FaultReason,
+        inclinations: &Inclinations,
+        stamp: i64,
+    ) -> TruckVerdict {
+        let mut v = TruckVerdict::fault(reason, stamp);
+        if let Ok(cands) = self.device.joint_angle_candidates(inclinations) {
+            if let [q] = cands.as_slice() {
+                let (_, k) = self.device.frames(q);
+                v.tooth_tip = k * self.device.tooth_tip_local();
+                v.joint_angles = Some(*q);
+            }
+            v.candidates = cands.as_slice().len();
+        }
+        v
+    }
+
+    /// Judges the bucket given by `inclinations` (lag-compensated readings) against the truck at
+    /// `t_bt` (the truck frame in B at the same instant); `stamp` is the sample's time. Every
+    /// joint-angle solution the inclinations allow is checked and the worst is reported.
     pub fn judge(
         &self,
-        angles: Option<&AngleSample>,
-        truck_pose: Option<&TruckPoseSample>,
-        now_us: i64,
+        inclinations: &Inclinations,
+        t_bt: &Isometry3<f64>,
+        stamp: i64,
     ) -> TruckVerdict {
-        let Some(a) = angles else {
-            return TruckVerdict::fault("no LHD_ANGLES received".into(), 0);
-        };
-        let stamp = a.stamp_us;
-        if !self.angle_fresh.is_fresh(stamp, now_us) {
-            return TruckVerdict::fault(
-                format!(
-                    "LHD_ANGLES stale: sample age {:.1} ms, limit {:.1} ms",
-                    (now_us - stamp) as f64 / 1e3,
-                    self.angle_fresh.max_age_us as f64 / 1e3
-                ),
-                stamp,
-            );
-        }
-        let acc = self.cfg.accept_degraded_sensors;
-        for (name, s) in [
-            ("boom inclinometer", a.boom_status),
-            ("bucket inclinometer", a.bucket_status),
-            ("chassis inclinometer", a.chassis_status),
-        ] {
-            if let Some(p) = status_problem(name, s, acc, "DEGRADED") {
-                return TruckVerdict::fault(p, stamp);
-            }
-        }
-        let cands = match self.device.joint_angle_candidates(&a.inclinations) {
+        let cands = match self.device.joint_angle_candidates(inclinations) {
             Ok(c) => c,
-            Err(e) => return TruckVerdict::fault(format!("inclinations unusable: {e}"), stamp),
-        };
-        let t_bt = match self.truck_pose_in(truck_pose, now_us) {
-            Ok(t) => t,
-            Err(reason) => {
-                // The bucket's pose is known: report the tooth tip even though the truck is not.
-                let mut v = TruckVerdict::fault(reason, stamp);
-                if let [q] = cands.as_slice() {
-                    let (_, k) = self.device.frames(q);
-                    v.tooth_tip = k * self.device.tooth_tip_local();
-                    v.joint_angles = Some(*q);
-                }
-                v.candidates = cands.as_slice().len();
-                return v;
-            }
+            Err(e) => return TruckVerdict::fault(FaultReason::Kinematics(e), stamp),
         };
         let mut parts = Vec::with_capacity(self.truck.parts().len());
-        self.truck.boxes_in(&t_bt, &mut parts);
+        self.truck.boxes_in(t_bt, &mut parts);
 
         let other_kind = match self.cfg.bucket_box {
             BucketBox::Exact => BucketBox::Pca,
@@ -431,7 +311,7 @@ impl TruckDetector {
         for q in cands.as_slice() {
             let v = match self.judge_pose(q, &parts, other_kind, stamp) {
                 Ok(v) => v,
-                Err(e) => return TruckVerdict::fault(format!("exact distance failed: {e}"), stamp),
+                Err(e) => return TruckVerdict::fault(FaultReason::Geometry(e), stamp),
             };
             let worse = |w: &TruckVerdict| {
                 v.clearance < w.clearance
@@ -443,45 +323,10 @@ impl TruckDetector {
         }
         let mut v = match worst {
             Some(v) => v,
-            None => return TruckVerdict::fault("no joint-angle solution".into(), stamp),
+            None => return TruckVerdict::fault(FaultReason::NoJointSolution, stamp),
         };
         v.candidates = cands.as_slice().len();
         v
-    }
-
-    /// The truck pose to use at `now_us`, or why there is none.
-    fn truck_pose_in(
-        &self,
-        truck_pose: Option<&TruckPoseSample>,
-        now_us: i64,
-    ) -> Result<Isometry3<f64>, String> {
-        match (self.fixed_pose, truck_pose) {
-            (Some(p), _) => Ok(p),
-            (None, None) => Err("no TRUCK_POSE received".into()),
-            (None, Some(tp)) => {
-                if !self.pose_fresh.is_fresh(tp.stamp_us, now_us) {
-                    return Err(format!(
-                        "TRUCK_POSE stale: age {:.1} ms, limit {:.1} ms",
-                        (now_us - tp.stamp_us) as f64 / 1e3,
-                        self.pose_fresh.max_age_us as f64 / 1e3
-                    ));
-                }
-                if let Some(p) = status_problem(
-                    "truck pose",
-                    tp.status,
-                    self.cfg.accept_uncertain_truck_pose,
-                    "UNCERTAIN",
-                ) {
-                    return Err(p);
-                }
-                let finite = tp.t_bt.translation.vector.iter().all(|v| v.is_finite())
-                    && tp.t_bt.rotation.coords.iter().all(|v| v.is_finite());
-                if !finite {
-                    return Err("truck pose is not finite".into());
-                }
-                Ok(tp.t_bt)
-            }
-        }
     }
 
     fn judge_pose(
@@ -530,7 +375,7 @@ impl TruckDetector {
             None => return Err(GeometryError::Config("the truck model has no parts".into())),
         };
         let clearance = contact.distance - self.cfg.clearance_margin;
-        let mut state = self.thresholds.classify(clearance);
+        let mut state = self.cfg.thresholds.classify(clearance);
         if sat_best.0 <= 0.0 && state == State::Clear {
             state = State::Warning;
         }
@@ -546,7 +391,7 @@ impl TruckDetector {
             tooth_tip: k * self.device.tooth_tip_local(),
             joint_angles: Some(*q),
             candidates: 1,
-            fault_reason: String::new(),
+            fault: None,
             source_stamp_us: stamp,
         })
     }

@@ -9,20 +9,30 @@ use lhd_geometry::truck::TruckConfig;
 
 use crate::{KinematicsError, WorkingDeviceConfig};
 
-/// The LiDAR frame L in B.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+/// One LiDAR on the machine: its id, its frame L in B and its clock.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LidarMountConfig {
+    /// The sensor's id: the `frame` its `point_cloud_t` messages carry.
+    pub id: String,
     /// Optical centre in B, metres.
     pub position: [f64; 3],
     /// `[roll, pitch, yaw]`, `R_BL = Rz(yaw) Ry(pitch) Rx(roll)`.
     pub rpy: [f64; 3],
+    /// Added to the sensor's time stamps to bring them to the machine's clock, seconds.
+    #[serde(default)]
+    pub clock_offset: f64,
 }
 
 impl LidarMountConfig {
     /// `T_BL`, or an error for non-finite values.
     pub fn t_bl(&self) -> Result<Isometry3<f64>, KinematicsError> {
-        for v in self.position.iter().chain(&self.rpy) {
+        for v in self
+            .position
+            .iter()
+            .chain(&self.rpy)
+            .chain([&self.clock_offset])
+        {
             if !v.is_finite() {
                 return Err(KinematicsError::NotFinite {
                     what: "lidar mount",
@@ -75,8 +85,8 @@ impl NamedBoxConfig {
 pub struct MachineConfig {
     /// Boom and bucket.
     pub working_device: WorkingDeviceConfig,
-    /// LiDAR mount.
-    pub lidar_mount: LidarMountConfig,
+    /// The LiDARs (at least one; ids unique).
+    pub lidars: Vec<LidarMountConfig>,
     /// The LHD's own frame as boxes in B.
     pub chassis: Vec<NamedBoxConfig>,
     /// The truck.
@@ -95,7 +105,9 @@ mod tests {
         let text = include_str!("../../../config/machine.toml");
         let m: MachineConfig = toml::from_str(text).expect("machine.toml");
         crate::WorkingDevice::new(m.working_device.clone()).unwrap();
-        let t = m.lidar_mount.t_bl().unwrap();
+        assert_eq!(m.lidars.len(), 1);
+        assert_eq!(m.lidars[0].id, "lidar");
+        let t = m.lidars[0].t_bl().unwrap();
         assert!((t.translation.vector - nalgebra::Vector3::new(-2.0, 0.0, 2.6)).norm() < 1e-12);
         assert_eq!(m.chassis.len(), 2);
         for c in &m.chassis {
@@ -108,8 +120,10 @@ mod tests {
     #[test]
     fn lidar_pitch_tips_the_axis_down() {
         let m = LidarMountConfig {
+            id: "lidar".into(),
             position: [0.0; 3],
             rpy: [0.0, 0.2, 0.0],
+            clock_offset: 0.0,
         };
         let x = m.t_bl().unwrap().rotation * nalgebra::Vector3::x();
         assert!(x.z < 0.0);

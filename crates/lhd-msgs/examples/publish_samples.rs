@@ -8,7 +8,7 @@
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use lhd_msgs::{
-    CollisionStatus, Heartbeat, Inclination, PointCloud, SimTruth, TruckPose, channels,
+    CollisionStatus, Heartbeat, Inclination, LhdPose, PointCloud, SimTruth, TruckPose, channels,
 };
 
 fn now_us() -> i64 {
@@ -67,9 +67,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             &TruckPose {
                 utime: now_us(),
                 seq,
+                frame: TruckPose::FRAME_WORLD,
                 position: [6.0, 0.2, 0.0],
                 orientation: [1.0, 0.0, 0.0, 0.0],
                 status: TruckPose::STATUS_OK,
+            },
+        )?;
+        lcm.publish_msg(
+            channels::LHD_POSE,
+            &LhdPose {
+                utime: now_us(),
+                seq,
+                position: [0.1 * seq as f64, 0.0, 0.0],
+                orientation: [1.0, 0.0, 0.0, 0.0],
+                status: LhdPose::STATUS_OK,
             },
         )?;
         lcm.publish_msg(

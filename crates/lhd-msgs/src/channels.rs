@@ -4,8 +4,10 @@
 pub const LIDAR_POINTS: &str = "LIDAR_POINTS";
 /// Inclinometer samples (`inclination_t`).
 pub const LHD_ANGLES: &str = "LHD_ANGLES";
-/// The truck's pose in the LHD base frame (`truck_pose_t`).
+/// The truck's pose (`truck_pose_t`, in the world or the LHD base frame).
 pub const TRUCK_POSE: &str = "TRUCK_POSE";
+/// The LHD's own pose in the world (`lhd_pose_t`).
+pub const LHD_POSE: &str = "LHD_POSE";
 /// The simulator's ground truth (`sim_truth_t`).
 pub const SIM_TRUTH: &str = "SIM_TRUTH";
 /// The tunnel detector's verdicts (`collision_status_t`).

@@ -65,6 +65,7 @@ pub(crate) fn lhd_entries() -> Vec<Entry> {
         crate::PointCloud,
         crate::Inclination,
         crate::TruckPose,
+        crate::LhdPose,
         crate::SimTruth,
         crate::CollisionStatus,
         crate::Heartbeat,

@@ -50,6 +50,7 @@ public class LhdJavaCheck implements LCMSubscriber {
             case "point_cloud_t": return new lhd.point_cloud_t(ins);
             case "inclination_t": return new lhd.inclination_t(ins);
             case "truck_pose_t": return new lhd.truck_pose_t(ins);
+            case "lhd_pose_t": return new lhd.lhd_pose_t(ins);
             case "sim_truth_t": return new lhd.sim_truth_t(ins);
             case "collision_status_t": return new lhd.collision_status_t(ins);
             case "heartbeat_t": return new lhd.heartbeat_t(ins);
@@ -180,6 +181,13 @@ fn java_decodes_what_rust_publishes_over_multicast() {
             k,
             crate::TruckPose::TYPE_NAME,
             crate::TruckPose::lcm_random(&mut g, 0)
+                .encode()
+                .expect("encode"),
+        );
+        add(
+            k,
+            crate::LhdPose::TYPE_NAME,
+            crate::LhdPose::lcm_random(&mut g, 0)
                 .encode()
                 .expect("encode"),
         );

@@ -73,6 +73,6 @@ mod tests {
             Some("lhd.heartbeat_t")
         );
         assert_eq!(type_name_for_fingerprint(0), None);
-        assert_eq!(TYPES.len(), 6);
+        assert_eq!(TYPES.len(), 7);
     }
 }

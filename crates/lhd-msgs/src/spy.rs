@@ -160,6 +160,13 @@ fn lcm_spy_shows_our_types_and_nothing_undecodable() {
             .expect("encode"),
     );
     add(
+        channels::LHD_POSE,
+        crate::LhdPose::TYPE_NAME,
+        crate::LhdPose::lcm_random(&mut g, 0)
+            .encode()
+            .expect("encode"),
+    );
+    add(
         channels::SIM_TRUTH,
         crate::SimTruth::TYPE_NAME,
         crate::SimTruth::lcm_random(&mut g, 0)

@@ -1,4 +1,5 @@
 use super::*;
+use crate::inputs::AngleSample;
 use lhd_geometry::AabbConfig;
 use lhd_geometry::truck::{BedConfig, TruckModelKind};
 use lhd_kinematics::SensorOffsets;
@@ -33,7 +34,7 @@ pub(crate) fn device_cfg() -> WorkingDeviceConfig {
     }
 }
 
-fn truck_cfg(model: TruckModelKind) -> TruckConfig {
+pub(crate) fn truck_cfg(model: TruckModelKind) -> TruckConfig {
     TruckConfig {
         model,
         bed: BedConfig {
@@ -61,17 +62,14 @@ fn truck_cfg(model: TruckModelKind) -> TruckConfig {
     }
 }
 
-fn det_cfg() -> TruckDetectorConfig {
+pub(crate) fn det_cfg() -> TruckDetectorConfig {
     TruckDetectorConfig {
-        collision_threshold: 0.15,
-        warning_distance: 0.5,
+        thresholds: Thresholds {
+            collision: 0.15,
+            warning: 0.5,
+        },
         clearance_margin: 0.0,
-        angle_period_s: 0.02,
-        truck_pose_period_s: 0.1,
-        stale_periods: 3.0,
         bucket_box: BucketBox::Exact,
-        accept_degraded_sensors: false,
-        accept_uncertain_truck_pose: false,
         truck_pose: TruckPoseSource::Topic,
     }
 }
@@ -80,24 +78,14 @@ fn detector(model: TruckModelKind) -> TruckDetector {
     TruckDetector::new(det_cfg(), device_cfg(), &truck_cfg(model)).unwrap()
 }
 
-const NOW: i64 = 1_000_000_000;
+pub(crate) const NOW: i64 = 1_000_000_000;
 
-fn angles_for(d: &TruckDetector, q: JointAngles) -> AngleSample {
-    AngleSample {
-        inclinations: d.device().inclinations(&q, 0.0, 0.0),
-        boom_status: SensorStatus::Ok,
-        bucket_status: SensorStatus::Ok,
-        chassis_status: SensorStatus::Ok,
-        stamp_us: NOW - 5_000,
-    }
+pub(crate) fn angles_for(d: &TruckDetector, q: JointAngles) -> AngleSample {
+    AngleSample::ok(NOW - 5_000, d.device().inclinations(&q, 0.0, 0.0))
 }
 
-fn pose(t_bt: Isometry3<f64>) -> TruckPoseSample {
-    TruckPoseSample {
-        t_bt,
-        status: SensorStatus::Ok,
-        stamp_us: NOW - 20_000,
-    }
+fn pose(t_bt: Isometry3<f64>) -> Isometry3<f64> {
+    t_bt
 }
 
 /// The truck parked across the LHD's path (its x axis along B's -y), so that the point
@@ -109,7 +97,7 @@ fn truck_across(at: Point3<f64>, t_point: Point3<f64>) -> Isometry3<f64> {
 }
 
 /// Bucket level (q1 + q2 = 0) over the bed's middle, its box bottom `gap` above the floor.
-fn bucket_over_bed(d: &TruckDetector, gap: f64) -> (AngleSample, TruckPoseSample) {
+pub(crate) fn bucket_over_bed(d: &TruckDetector, gap: f64) -> (AngleSample, Isometry3<f64>) {
     let q = JointAngles {
         boom: 0.5,
         bucket: -0.5,
@@ -128,7 +116,7 @@ fn bucket_inside_open_bed_is_no_alarm_but_naive_box_alarms() {
     for gap in [0.3, 0.6, 1.0] {
         let parts = detector(TruckModelKind::Parts);
         let (a, p) = bucket_over_bed(&parts, gap);
-        let v = parts.judge(Some(&a), Some(&p), NOW);
+        let v = parts.judge(&a.inclinations, &p, a.utime);
         assert_ne!(v.state, State::Collision, "gap {gap}: {v:?}");
         assert_ne!(v.state, State::Fault, "{v:?}");
         // The bucket is 0.45 m from each side wall horizontally and `gap` above the floor.
@@ -138,7 +126,7 @@ fn bucket_inside_open_bed_is_no_alarm_but_naive_box_alarms() {
             assert_eq!(v.part, "floor");
         }
         let naive = detector(TruckModelKind::Naive);
-        let v = naive.judge(Some(&a), Some(&p), NOW);
+        let v = naive.judge(&a.inclinations, &p, a.utime);
         assert_eq!(v.state, State::Collision, "naive gap {gap}: {v:?}");
         assert!(v.clearance < 0.0 && v.sat_value < 0.0);
         assert_eq!(v.part, "truck");
@@ -159,8 +147,8 @@ fn the_clearance_margin_is_subtracted_before_the_thresholds() {
     .unwrap();
     // 0.17 m above the bed floor: WARNING exactly, COLLISION with 5 cm of margin.
     let (a, p) = bucket_over_bed(&exact, 0.17);
-    let v0 = exact.judge(Some(&a), Some(&p), NOW);
-    let v1 = margined.judge(Some(&a), Some(&p), NOW);
+    let v0 = exact.judge(&a.inclinations, &p, a.utime);
+    let v1 = margined.judge(&a.inclinations, &p, a.utime);
     assert!((v0.clearance - 0.17).abs() < 1e-6, "{v0:?}");
     assert!((v0.clearance - v1.clearance - 0.05).abs() < 1e-9);
     assert_eq!((v0.state, v1.state), (State::Warning, State::Collision));
@@ -180,7 +168,7 @@ fn bucket_over_near_wall(
     d: &TruckDetector,
     q: JointAngles,
     dz: f64,
-) -> (AngleSample, TruckPoseSample) {
+) -> (AngleSample, Isometry3<f64>) {
     let p = d.device().pose(&q);
     let low = p
         .key_points
@@ -208,143 +196,28 @@ fn bucket_striking_side_wall_top_is_collision_naming_the_wall() {
     ] {
         // 5 cm into the wall top.
         let (a, p) = bucket_over_near_wall(&d, q, -0.05);
-        let v = d.judge(Some(&a), Some(&p), NOW);
+        let v = d.judge(&a.inclinations, &p, a.utime);
         assert_eq!(v.state, State::Collision, "{v:?}");
         assert_eq!(v.part, "right_wall", "{v:?}");
         assert!(v.clearance < 0.0 && v.clearance >= -0.05 - 1e-6, "{v:?}");
         assert!(v.sat_value < 0.0);
         // 10 cm above it: still below the 0.15 m threshold.
         let (a, p) = bucket_over_near_wall(&d, q, 0.10);
-        let v = d.judge(Some(&a), Some(&p), NOW);
+        let v = d.judge(&a.inclinations, &p, a.utime);
         assert_eq!(v.state, State::Collision, "{v:?}");
         assert_eq!(v.part, "right_wall");
         assert!((v.clearance - 0.10).abs() < 1e-6, "{v:?}");
         assert!(v.sat_value > 0.0 && v.sat_value <= v.clearance + 1e-9);
         // 30 cm above: WARNING; 80 cm: CLEAR.
         let (a, p) = bucket_over_near_wall(&d, q, 0.30);
-        assert_eq!(d.judge(Some(&a), Some(&p), NOW).state, State::Warning);
+        assert_eq!(d.judge(&a.inclinations, &p, a.utime).state, State::Warning);
         let (a, p) = bucket_over_near_wall(&d, q, 0.80);
-        let v = d.judge(Some(&a), Some(&p), NOW);
+        let v = d.judge(&a.inclinations, &p, a.utime);
         assert_eq!(v.state, State::Clear, "{v:?}");
         assert!((v.clearance - 0.80).abs() < 1e-6, "{v:?}");
         // The closest points are 0.8 m apart, the one on the bucket is its lowest point.
         assert!(((v.closest_truck - v.closest_bucket).norm() - 0.8).abs() < 1e-6);
     }
-}
-
-#[test]
-fn missing_stale_and_bad_inputs_are_fault() {
-    let d = detector(TruckModelKind::Parts);
-    let (a, p) = bucket_over_bed(&d, 0.6);
-    assert_ne!(d.judge(Some(&a), Some(&p), NOW).state, State::Fault);
-    let fault = |a: Option<&AngleSample>, p: Option<&TruckPoseSample>, now: i64, needle: &str| {
-        let v = d.judge(a, p, now);
-        assert_eq!(v.state, State::Fault, "{v:?}");
-        assert!(
-            v.fault_reason.contains(needle),
-            "{:?} lacks {needle:?}",
-            v.fault_reason
-        );
-        assert!(v.clearance.is_nan() && v.sat_value.is_nan());
-    };
-    fault(None, Some(&p), NOW, "no LHD_ANGLES");
-    fault(Some(&a), None, NOW, "no TRUCK_POSE");
-    // Without a truck the bucket's pose is still known and reported.
-    let v = d.judge(Some(&a), None, NOW);
-    let tip = d
-        .device()
-        .pose(&JointAngles {
-            boom: 0.5,
-            bucket: -0.5,
-        })
-        .tooth_tip;
-    assert!((v.tooth_tip - tip).norm() < 1e-9, "{v:?}");
-    // Three periods of 20 ms: 60 ms.
-    fault(Some(&a), Some(&p), a.stamp_us + 60_001, "LHD_ANGLES stale");
-    assert_ne!(
-        d.judge(Some(&a), Some(&p), a.stamp_us + 60_000).state,
-        State::Fault
-    );
-    // Truck pose: three periods of 100 ms.
-    fault(Some(&a), Some(&p), p.stamp_us + 300_001, "");
-    for (field, status, needle) in [
-        (0, SensorStatus::Failed, "boom inclinometer status FAILED"),
-        (
-            1,
-            SensorStatus::NoData,
-            "bucket inclinometer status NO_DATA",
-        ),
-        (
-            2,
-            SensorStatus::Degraded,
-            "chassis inclinometer status DEGRADED",
-        ),
-        (0, SensorStatus::Unknown(9), "unknown (9)"),
-    ] {
-        let mut b = a;
-        match field {
-            0 => b.boom_status = status,
-            1 => b.bucket_status = status,
-            _ => b.chassis_status = status,
-        }
-        fault(Some(&b), Some(&p), NOW, needle);
-    }
-    let mut lost = p;
-    lost.status = SensorStatus::Failed;
-    fault(Some(&a), Some(&lost), NOW, "truck pose status FAILED");
-    let mut unc = p;
-    unc.status = SensorStatus::Degraded;
-    fault(Some(&a), Some(&unc), NOW, "truck pose status UNCERTAIN");
-    let mut nan = a;
-    nan.inclinations.boom = f64::NAN;
-    fault(Some(&nan), Some(&p), NOW, "not finite");
-    let mut high = a;
-    high.inclinations.boom = 1.3;
-    fault(Some(&high), Some(&p), NOW, "boom inclination");
-    let mut tilt = a;
-    tilt.inclinations.chassis_roll = 0.5;
-    fault(Some(&tilt), Some(&p), NOW, "roll");
-    let mut bad_pose = p;
-    bad_pose.t_bt.translation.vector.x = f64::INFINITY;
-    fault(Some(&a), Some(&bad_pose), NOW, "not finite");
-}
-
-#[test]
-fn degraded_sensors_are_accepted_only_when_configured() {
-    let mut cfg = det_cfg();
-    cfg.accept_degraded_sensors = true;
-    cfg.accept_uncertain_truck_pose = true;
-    let d = TruckDetector::new(cfg, device_cfg(), &truck_cfg(TruckModelKind::Parts)).unwrap();
-    let (mut a, mut p) = bucket_over_bed(&d, 0.6);
-    a.boom_status = SensorStatus::Degraded;
-    p.status = SensorStatus::Degraded;
-    assert_ne!(d.judge(Some(&a), Some(&p), NOW).state, State::Fault);
-    a.boom_status = SensorStatus::Failed;
-    assert_eq!(d.judge(Some(&a), Some(&p), NOW).state, State::Fault);
-}
-
-#[test]
-fn fixed_truck_pose_needs_no_messages() {
-    let probe = detector(TruckModelKind::Parts);
-    let (a, p) = bucket_over_bed(&probe, 0.6);
-    let mut cfg = det_cfg();
-    let q = p.t_bt.rotation.quaternion();
-    cfg.truck_pose = TruckPoseSource::Fixed {
-        position: p.t_bt.translation.vector.into(),
-        orientation: [q.w, q.i, q.j, q.k],
-    };
-    let d =
-        TruckDetector::new(cfg.clone(), device_cfg(), &truck_cfg(TruckModelKind::Parts)).unwrap();
-    let v = d.judge(Some(&a), None, NOW);
-    let w = probe.judge(Some(&a), Some(&p), NOW);
-    assert!((v.clearance - w.clearance).abs() < 1e-9 && v.state == w.state);
-    // Still FAULT without angles.
-    assert_eq!(d.judge(None, None, NOW).state, State::Fault);
-    cfg.truck_pose = TruckPoseSource::Fixed {
-        position: [0.0; 3],
-        orientation: [2.0, 0.0, 0.0, 0.0],
-    };
-    assert!(TruckDetector::new(cfg, device_cfg(), &truck_cfg(TruckModelKind::Parts)).is_err());
 }
 
 #[test]
@@ -363,12 +236,12 @@ fn ambiguous_inclinations_take_the_worst_solution() {
     let a = angles_for(&d, truth);
     // Put the wall just under the mirror pose's lowest point: the mirror collides.
     let (_, p_mirror) = bucket_over_near_wall(&d, mirror, -0.02);
-    let v = d.judge(Some(&a), Some(&p_mirror), NOW);
+    let v = d.judge(&a.inclinations, &p_mirror, a.utime);
     assert_eq!(v.candidates, 2);
     assert_eq!(v.state, State::Collision, "{v:?}");
     // And the same with the wall under the true pose.
     let (_, p_truth) = bucket_over_near_wall(&d, truth, -0.02);
-    let v = d.judge(Some(&a), Some(&p_truth), NOW);
+    let v = d.judge(&a.inclinations, &p_truth, a.utime);
     assert_eq!(v.state, State::Collision, "{v:?}");
     let q = v.joint_angles.unwrap();
     assert!(
@@ -404,11 +277,11 @@ fn verdicts_are_consistent_on_random_poses() {
             Vector3::z() * yaw,
         );
         let a = angles_for(&d, q);
-        let v = d.judge(Some(&a), Some(&pose(t)), NOW);
+        let v = d.judge(&a.inclinations, &t, a.utime);
         states[v.state.as_i8() as usize] += 1;
         if v.state == State::Fault {
             assert!(
-                v.fault_reason.contains("ambiguous") || v.candidates == 0,
+                matches!(v.fault, Some(FaultReason::Kinematics(_))) || v.candidates == 0,
                 "{v:?}"
             );
             continue;

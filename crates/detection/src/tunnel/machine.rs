@@ -31,14 +31,25 @@ pub enum BucketPose<'a> {
     Unavailable(&'a FaultReason),
 }
 
-/// The LHD's geometry as the tunnel detector needs it: the working device, the LiDAR mount and
-/// the chassis boxes.
+/// One LiDAR of the machine: its id, its frame L in B and the offset of its clock.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LidarMount {
+    /// The sensor's id (`point_cloud_t.frame`).
+    pub id: String,
+    /// LiDAR frame L in base frame B.
+    pub t_bl: Isometry3<f64>,
+    /// Added to the sensor's stamps to bring them to the machine's clock, microseconds.
+    pub clock_offset_us: i64,
+}
+
+/// The LHD's geometry as the tunnel detector needs it: the working device, the LiDARs and the
+/// chassis boxes.
 #[derive(Debug, Clone)]
 pub struct MachineModel {
     /// The working device (kinematics).
     pub device: WorkingDevice,
-    /// LiDAR frame L in base frame B.
-    pub t_bl: Isometry3<f64>,
+    /// The LiDARs (at least one, ids unique).
+    pub lidars: Vec<LidarMount>,
     /// Chassis boxes in B (front and rear frame).
     pub chassis: Vec<Obb>,
 }
@@ -52,14 +63,33 @@ pub enum MachineError {
     /// A bad chassis box.
     #[error("chassis box: {0}")]
     Chassis(#[from] lhd_geometry::GeometryError),
+    /// No LiDAR, or two with one id.
+    #[error("lidars: {0}")]
+    Lidars(String),
 }
 
 impl MachineModel {
-    /// The model of `config/machine.toml`: working device, LiDAR mount, chassis boxes.
+    /// The model of `config/machine.toml`: working device, LiDARs, chassis boxes.
     pub fn from_config(cfg: &MachineConfig) -> Result<Self, MachineError> {
+        if cfg.lidars.is_empty() {
+            return Err(MachineError::Lidars(
+                "at least one [[lidars]] table is needed".into(),
+            ));
+        }
+        let mut lidars: Vec<LidarMount> = Vec::with_capacity(cfg.lidars.len());
+        for l in &cfg.lidars {
+            if lidars.iter().any(|m| m.id == l.id) {
+                return Err(MachineError::Lidars(format!("id {:?} is used twice", l.id)));
+            }
+            lidars.push(LidarMount {
+                id: l.id.clone(),
+                t_bl: l.t_bl()?,
+                clock_offset_us: (l.clock_offset * 1e6).round() as i64,
+            });
+        }
         Ok(MachineModel {
             device: WorkingDevice::new(cfg.working_device.clone())?,
-            t_bl: cfg.lidar_mount.t_bl()?,
+            lidars,
             chassis: cfg
                 .chassis
                 .iter()
@@ -68,11 +98,21 @@ impl MachineModel {
         })
     }
 
-    /// The bucket box, boom arm boxes and chassis boxes in the LiDAR frame for `incl`.
-    pub fn predict(&self, incl: &Inclinations) -> Result<Prediction, KinematicsError> {
+    /// The LiDAR with id `id` and its index.
+    pub fn lidar(&self, id: &str) -> Option<(usize, &LidarMount)> {
+        self.lidars.iter().enumerate().find(|(_, l)| l.id == id)
+    }
+
+    /// The bucket box, boom arm boxes and chassis boxes in the frame of the LiDAR mounted at
+    /// `t_bl`, for `incl`.
+    pub fn predict(
+        &self,
+        incl: &Inclinations,
+        t_bl: &Isometry3<f64>,
+    ) -> Result<Prediction, KinematicsError> {
         let q = self.device.joint_angles(incl)?;
         let pose = self.device.pose(&q);
-        let t_lb = self.t_bl.inverse();
+        let t_lb = t_bl.inverse();
         let (box_k, half) = self.device.bucket_box_local();
         let bucket = Obb::new(&(t_lb * pose.bucket * box_k), half);
         let mut machine: Vec<Obb> = self

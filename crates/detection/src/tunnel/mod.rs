@@ -41,9 +41,8 @@ mod segment;
 #[cfg(test)]
 mod tests;
 
-pub use crate::angles::{AngleHistory, AngleSample};
 pub use crate::fault::FaultReason;
 pub use config::{ConfigError, DistanceConfig, KinematicConfig, Mode, TunnelConfig};
 pub use detector::TunnelDetector;
-pub use machine::{BucketPose, MachineError, MachineModel, Prediction};
+pub use machine::{BucketPose, LidarMount, MachineError, MachineModel, Prediction};
 pub use result::{Basis, Role, StageCounts, StageTimes, TunnelResult};

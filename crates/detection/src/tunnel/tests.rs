@@ -1,7 +1,7 @@
 use super::*;
-use crate::state::{Freshness, State};
+use crate::state::State;
 use lhd_geometry::{Obb, TriangulatedHull};
-use lhd_kinematics::{Inclinations, WorkingDevice};
+use lhd_kinematics::WorkingDevice;
 use lhd_pointcloud::Point;
 use lhd_pointcloud::synthetic::{Frame, Hit, Lidar, Scene, SceneBox};
 use lhd_pointcloud::{reference, voxel_grid};
@@ -351,7 +351,10 @@ fn kinematic_mode_removes_the_machine_and_faults_without_a_bucket() {
     );
     assert!(r.clearance.is_nan());
 
-    let stale = FaultReason::StaleAngles { age_ms: 400 };
+    let stale = FaultReason::StaleAngles {
+        age_ms: 400,
+        limit_ms: 60,
+    };
     let r = d.judge(&f.points, BucketPose::Unavailable(&stale));
     assert_eq!((r.state, r.fault), (State::Fault, Some(stale)));
     assert_eq!(
@@ -429,7 +432,11 @@ fn machine_model_puts_the_bucket_ahead_of_the_lidar() {
     let device = WorkingDevice::new(crate::truck::tests::device_cfg()).unwrap();
     let m = MachineModel {
         device,
-        t_bl: Isometry3::translation(-2.0, 0.0, 2.6),
+        lidars: vec![LidarMount {
+            id: "lidar".into(),
+            t_bl: Isometry3::translation(-2.0, 0.0, 2.6),
+            clock_offset_us: 0,
+        }],
         chassis: vec![
             Obb::from_min_max(Point3::new(-2.6, -1.5, 0.5), Point3::new(0.3, 1.5, 2.0)),
             Obb::from_min_max(Point3::new(-7.0, -1.5, 0.5), Point3::new(-2.6, 1.5, 2.3)),
@@ -441,7 +448,7 @@ fn machine_model_puts_the_bucket_ahead_of_the_lidar() {
         bucket: 0.0,
     };
     let incl = m.device.inclinations(&q, 0.0, 0.0);
-    let p = m.predict(&incl).unwrap();
+    let p = m.predict(&incl, &m.lidars[0].t_bl).unwrap();
     let v = p.bucket.vertices();
     let (xmin, xmax) = v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| {
         (a.0.min(p.x), a.1.max(p.x))
@@ -466,51 +473,4 @@ fn machine_model_puts_the_bucket_ahead_of_the_lidar() {
             .iter()
             .any(|b| b.contains_point(&Point3::new(1.0, 0.0, -1.0), 0.0))
     );
-}
-
-fn sample(utime: i64, boom: f64, usable: bool) -> AngleSample {
-    AngleSample {
-        utime,
-        inclinations: Inclinations {
-            boom,
-            bucket: -boom,
-            chassis_pitch: 0.0,
-            chassis_roll: 0.0,
-        },
-        usable,
-    }
-}
-
-#[test]
-fn angles_are_interpolated_to_the_frame_time_and_checked() {
-    let fresh = Freshness { max_age_us: 60_000 };
-    let mut h = AngleHistory::new(8);
-    assert_eq!(h.at(0, &fresh), Err(FaultReason::NoAngles));
-    h.push(sample(1_000_000, 0.1, true));
-    h.push(sample(1_040_000, 0.3, true)); // out of order is fine
-    h.push(sample(1_020_000, 0.2, true));
-    let a = h.at(1_030_000, &fresh).unwrap();
-    assert!((a.boom - 0.25).abs() < 1e-12 && (a.bucket + 0.25).abs() < 1e-12);
-    // After the newest: the newest, while fresh; then stale.
-    assert!((h.at(1_090_000, &fresh).unwrap().boom - 0.3).abs() < 1e-12);
-    assert!(matches!(
-        h.at(1_200_000, &fresh),
-        Err(FaultReason::StaleAngles { .. })
-    ));
-    // A failed sensor around the frame time.
-    h.push(sample(1_060_000, 0.4, false));
-    assert_eq!(h.at(1_050_000, &fresh), Err(FaultReason::SensorStatus));
-    // A gap between samples longer than allowed.
-    let mut g = AngleHistory::new(8);
-    g.push(sample(0, 0.0, true));
-    g.push(sample(500_000, 0.0, true));
-    assert!(matches!(
-        g.at(250_000, &fresh),
-        Err(FaultReason::StaleAngles { .. })
-    ));
-    // Capacity.
-    for i in 0..20 {
-        g.push(sample(1_000_000 + i, 0.0, true));
-    }
-    assert_eq!(g.len(), 8);
 }
