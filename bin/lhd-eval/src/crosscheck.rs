@@ -68,6 +68,9 @@ pub struct ScenarioCheck {
 /// (state, clearance) per source stamp.
 type Verdicts = BTreeMap<i64, (i8, f64)>;
 
+/// Statuses as received: (from the tunnel detector, payload).
+type Inbox = std::rc::Rc<std::cell::RefCell<Vec<(bool, Vec<u8>)>>>;
+
 fn sibling(name: &str) -> Result<PathBuf> {
     let exe = std::env::current_exe().context("cannot locate lhd-eval")?;
     let p = exe.parent().context("lhd-eval has no folder")?.join(name);
@@ -151,7 +154,7 @@ fn live(
         )?;
     }
     let lcm = lcm::Lcm::new(Some(&url)).with_context(|| format!("LCM on {url}"))?;
-    let got: std::rc::Rc<std::cell::RefCell<Vec<(bool, Vec<u8>)>>> = Default::default();
+    let got: Inbox = Default::default();
     let mut subs = Vec::new();
     for (tunnel, ch) in [(true, TUNNEL_COLLISION), (false, TRUCK_COLLISION)] {
         let g = got.clone();
