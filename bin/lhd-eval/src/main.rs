@@ -1,18 +1,23 @@
 //! `lhd-eval`: both detectors measured against the simulator's ground truth.
 //!
-//! - `lhd-eval [SCENARIO...]`: runs scenarios in-process (simulator, tunnel detector on every
-//!   LiDAR frame, truck detector on every inclinometer sample, every configured variant on the
-//!   same data) and reports per scenario and in total; no argument runs the shipped suite.
+//! - `lhd-eval [SCENARIO...]`: runs scenarios in-process through the detectors' drivers (the
+//!   simulated publishers' messages as a detector receives them, `lhd_sim_wire::Feed`; every
+//!   configured variant on the same messages) and reports per scenario and in total; no argument
+//!   runs the shipped suite.
 //! - `lhd-eval sweep --param P --values A,B,C [SCENARIO...]`: one parameter over values.
 //! - `lhd-eval tooth-tip [--profile NAME...] [SCENARIO...]`: kinematics against the true tooth tip
 //!   under inclinometer profiles (ideal, shipped, realistic).
 //! - `lhd-eval log FILE`: scores the detector statuses recorded in an LCM log against the
 //!   `SIM_TRUTH` recorded with them.
+//! - `lhd-eval crosscheck [SCENARIO...]`: the real programs on a private bus against the
+//!   in-process path, frame by frame.
+//! - `lhd-eval delays FILE`: per channel, how late the messages of a recorded log arrived.
 //!
 //! The definitions of missed, false alarm and latency are in `config/eval.toml`.
 
 mod config;
 mod crosscheck;
+mod delays;
 mod engine;
 mod logeval;
 mod metrics;
@@ -60,6 +65,9 @@ enum Command {
     /// Run the real programs on a private bus and compare their statuses with the in-process
     /// verdicts on the same frames.
     Crosscheck(CrosscheckArgs),
+    /// How late each channel's messages arrived in a log recorded on the bus (receive time
+    /// minus the message's utime): what `[transport]` models.
+    Delays(LogArgs),
 }
 
 #[derive(Debug, Clone, Args)]
@@ -217,6 +225,11 @@ fn real_main(cli: Cli) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Some(Command::Crosscheck(a)) => cmd_crosscheck(&ctx, &a),
+        Some(Command::Delays(a)) => {
+            let rows = delays::delays(&a.file)?;
+            emit(&a.out, &serde_json::to_value(&rows)?, || delays::print(&rows))?;
+            Ok(ExitCode::SUCCESS)
+        }
         Some(Command::Log(a)) => {
             logeval::cmd_log(&ctx.cfg, &a.file, a.out.json, a.out.out.as_deref())
         }

@@ -230,8 +230,8 @@ fn live(
 }
 
 fn offline(mut driver: TruckDriver, log: &Path) -> Result<()> {
-    let mut reader = lcm_log::LogReader::open(log)
-        .with_context(|| format!("cannot open the log {}", log.display()))?;
+    // The reader's error names the file.
+    let mut reader = lcm_log::LogReader::open(log)?;
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
     let mut events = 0u64;

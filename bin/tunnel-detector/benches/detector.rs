@@ -37,6 +37,15 @@
 //!   `config/tunnel-detector.toml` (the running system's), with the mode set per group.
 //!   `judge_frames/{paper,kinematic}/cpu`: the same in this thread's CPU time.
 //!
+//! - `driver_stream/{paper,kinematic}`: the program's own path on a stream: the messages the
+//!   simulated publishers send over [`STREAM_SECONDS`] of the default scenario (scans and
+//!   inclinometer samples, encoded, stamped and delayed as `config/eval.toml [transport]` says,
+//!   prepared untimed) fed in order to a `TunnelDriver` built from `config/tunnel-detector.toml`:
+//!   each iteration the next scan with the samples before it, decoded, admitted, waited for its
+//!   sample, judged, its status built. Time per scan; the frames follow each other as in the
+//!   program (each new data, the previous one's memory reused). The mean of `times_us.total`
+//!   over the stream (the judge alone, as `tunnel-detector --json` reports it) is printed beside.
+//!
 //! `cargo bench -p tunnel-detector --bench detector` (e.g. `-- judge_frames` for the set only).
 //!
 //! # Without criterion
@@ -69,6 +78,8 @@ use lhd_sim::{Scenario, ScenarioFile, SimConfig, Simulation};
 
 /// Frames of the default scenario in the set.
 const SET_FRAMES: usize = 30;
+/// Seconds of the default scenario in the driver's stream (10 Hz scans).
+const STREAM_SECONDS: f64 = 6.0;
 /// The reference frame: scenario, time, sensor seed.
 const REFERENCE: (&str, f64, u64) = ("scenarios/wall_left.toml", 0.0, 7);
 /// The frame cache's first bytes and format version.
@@ -463,6 +474,101 @@ fn bench(c: &mut Criterion) {
                 })
             });
         }
+    }
+    grp.finish();
+    driver_stream(c);
+}
+
+/// The messages of the first [`STREAM_SECONDS`] of the default scenario as a detector receives
+/// them: (channel, bytes, arrival), and the scans' indices in it.
+fn stream() -> (Vec<(&'static str, Vec<u8>, i64)>, Vec<usize>) {
+    let cfg: SimConfig = read("sim.toml");
+    let publishers = cfg.publishers.clone().expect("[publishers] in sim.toml");
+    let file: ScenarioFile = read(&publishers.scenario);
+    let sc = Scenario::new(file, cfg.scene.truck_pose).unwrap();
+    let sim = Simulation::new(cfg, sc, publishers.seed).unwrap();
+    #[derive(serde::Deserialize)]
+    struct Eval {
+        transport: lhd_sim_wire::Transport,
+    }
+    let transport = read::<Eval>("eval.toml").transport;
+    let start = 1_700_000_000_000_000;
+    let tl = lhd_sim::Timeline::new(start, STREAM_SECONDS, false);
+    let streams = lhd_sim_wire::Streams {
+        clouds: true,
+        cloud_window: None,
+        angles: true,
+        poses: false,
+        truth: false,
+    };
+    eprintln!("driver stream: simulating {STREAM_SECONDS} s of the default scenario");
+    let feed = lhd_sim_wire::Feed::new(&sim, tl, streams, transport, 100_000).unwrap();
+    let mut msgs = Vec::new();
+    let mut scans = Vec::new();
+    for ev in feed {
+        if ev.channel == "LIDAR_POINTS" {
+            scans.push(msgs.len());
+        }
+        msgs.push((ev.channel, ev.data, ev.arrival));
+    }
+    (msgs, scans)
+}
+
+fn driver_stream(c: &mut Criterion) {
+    use lhd_app::detectors::{DetectorConfig, TunnelDriver, TunnelFile, load_detector};
+    let (msgs, scans) = stream();
+    let mut grp = c.benchmark_group("driver_stream");
+    for mode in ["paper", "kinematic"] {
+        let cfg: DetectorConfig<TunnelFile> = load_detector(
+            &config_path("tunnel-detector.toml"),
+            &[format!("tunnel.mode={mode}")],
+            None,
+        )
+        .unwrap();
+        let fresh = || TunnelDriver::new(&cfg.file, &cfg.machine).unwrap();
+        // One pass untimed: the judge's own times, as --json reports them.
+        let mut d = fresh();
+        let mut totals = Vec::new();
+        for (ch, data, at) in &msgs {
+            for j in d.message(ch, data, *at) {
+                if j.verdict.source_utime != 0 {
+                    totals.push(j.verdict.result.times.total_us);
+                }
+            }
+        }
+        totals.sort_unstable();
+        eprintln!(
+            "driver_stream/{mode}: {} scans; the judge's times_us.total median {} us, mean {:.0} us",
+            totals.len(),
+            totals.get(totals.len() / 2).copied().unwrap_or(0),
+            totals.iter().sum::<u64>() as f64 / totals.len().max(1) as f64
+        );
+        grp.bench_function(mode, |b| {
+            b.iter_custom(|iters| {
+                let mut total = Duration::ZERO;
+                let mut driver = fresh();
+                let mut scan = 0usize;
+                let mut at = 0usize;
+                for _ in 0..iters {
+                    if scan == scans.len() {
+                        // A new driver for the next pass: the stamps start again.
+                        driver = fresh();
+                        scan = 0;
+                        at = 0;
+                    }
+                    let upto = scans[scan];
+                    let t0 = Instant::now();
+                    while at <= upto {
+                        let (ch, data, arr) = &msgs[at];
+                        std::hint::black_box(driver.message(ch, data, *arr));
+                        at += 1;
+                    }
+                    total += t0.elapsed();
+                    scan += 1;
+                }
+                total
+            })
+        });
     }
     grp.finish();
 }

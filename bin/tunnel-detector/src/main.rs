@@ -135,8 +135,8 @@ impl Output {
 
 /// Offline: every event of a log through the driver, the log's receive times as the clock.
 fn offline(mut driver: TunnelDriver, out: &mut Output, path: &std::path::Path) -> Result<()> {
-    let mut reader = lcm_log::LogReader::open(path)
-        .with_context(|| format!("cannot open the log {}", path.display()))?;
+    // The reader's error names the file.
+    let mut reader = lcm_log::LogReader::open(path)?;
     let mut events = 0u64;
     let mut last = 0i64;
     while let Some(item) = reader
