@@ -399,15 +399,20 @@ fn live(cli: &Cli, setup: &sim_setup::Setup, schedule: ScheduleConfig) -> Result
     Ok(())
 }
 
-/// Reads scan files, counting the unreadable ones and the dropped NaN points.
+/// Reads scan files, counting the unreadable ones and the dropped NaN points. A file that
+/// failed once is not read again (so `--loop` never spins on unreadable files).
 #[derive(Debug, Default)]
 struct ScanReader {
     bad: u64,
     nan: u64,
+    failed: std::collections::BTreeSet<PathBuf>,
 }
 
 impl ScanReader {
     fn read(&mut self, f: &std::path::Path) -> Option<scans::Scan> {
+        if self.failed.contains(f) {
+            return None;
+        }
         match scans::read(f) {
             Ok(s) => {
                 if s.dropped_nan > 0 {
@@ -422,7 +427,8 @@ impl ScanReader {
             }
             Err(e) => {
                 self.bad += 1;
-                tracing::warn!("skipping scan: {e}");
+                self.failed.insert(f.to_path_buf());
+                tracing::warn!("skipping scan (and in later loops): {e}");
                 None
             }
         }
@@ -436,10 +442,8 @@ fn run_scans(cli: &Cli, dir: &std::path::Path, schedule: ScheduleConfig) -> Resu
         .publishers
         .take()
         .with_context(|| format!("{}: no [publishers] section", path.display()))?;
-    let files = scans::list(dir)?;
-    if files.is_empty() {
-        bail!("no .pcd or .ply files in {}", dir.display());
-    }
+    // At least one file must read, or this is an error naming each file's reason.
+    let files = scans::ScanFolder::open(dir)?.files;
     let rate = cli.rate.unwrap_or(publishers.scans_rate_hz);
     let period = ((1e6 / rate).round() as i64).max(1);
     tracing::info!(
@@ -471,6 +475,9 @@ fn run_scans(cli: &Cli, dir: &std::path::Path, schedule: ScheduleConfig) -> Resu
         }
         pb.finish_and_clear();
         let n = log.finish()?;
+        if n == 0 {
+            bail!("no scan of {} could be read", dir.display());
+        }
         eprintln!(
             "{PROGRAM}: wrote {n} scans to {} ({} unreadable files, {} NaN points dropped)",
             out.display(),
@@ -540,6 +547,13 @@ fn run_scans(cli: &Cli, dir: &std::path::Path, schedule: ScheduleConfig) -> Resu
         }
         if !cli.loop_scans {
             break;
+        }
+        if reader.failed.len() == files.len() {
+            bail!(
+                "every scan file of {} became unreadable ({} files)",
+                dir.display(),
+                files.len()
+            );
         }
     }
     stats.summary();

@@ -1,10 +1,18 @@
-//! Recorded scans: PCD (ASCII and binary) and PLY (ASCII, binary little and big endian) files.
+//! Recorded scans: PCD files (`DATA ascii`, `binary` and `binary_compressed`, the format PCL
+//! writes by default; any field types, PCL's `_` padding fields, organised clouds) read with
+//! `pcd-rs`, and PLY files (ASCII, binary little- and big-endian) read with `ply-rs-bw`.
 //!
-//! Only the `x`, `y`, `z` (and, when present, `intensity`) fields are read. Points with a
-//! non-finite coordinate are dropped and counted. Malformed files give a typed error, never a
-//! panic.
+//! Only the `x`, `y`, `z` (and, when present, `intensity`) values are kept. Points with a
+//! non-finite coordinate (the NaN of an organised cloud's empty pixels) are dropped and counted.
+//! A malformed file is a typed error naming it, never a panic; the declared sizes of a binary
+//! PCD body are checked against the file before anything is allocated for it.
 
+use std::io::Cursor;
 use std::path::{Path, PathBuf};
+
+use pcd_rs::{DataKind, DynReader, Field, PcdMeta};
+use ply_rs_bw::parser::Parser;
+use ply_rs_bw::ply::{DefaultElement, Property};
 
 /// One scan read from a file.
 #[derive(Debug, Clone, PartialEq)]
@@ -17,7 +25,7 @@ pub struct Scan {
     pub dropped_nan: usize,
 }
 
-/// Why a scan file could not be read.
+/// Why a scan file (or folder) could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum ScanError {
     /// The file could not be read.
@@ -35,6 +43,17 @@ pub enum ScanError {
         path: PathBuf,
         /// What is wrong.
         reason: String,
+    },
+    /// The folder has no `.pcd` or `.ply` file.
+    #[error("no .pcd or .ply files in {0}")]
+    Empty(PathBuf),
+    /// No file of the folder could be read.
+    #[error("no readable scan in {dir} ({} files): {}", .failures.len(), .failures.join("; "))]
+    NoneReadable {
+        /// The folder.
+        dir: PathBuf,
+        /// Why each file failed.
+        failures: Vec<String>,
     },
 }
 
@@ -57,6 +76,38 @@ pub fn list(dir: &Path) -> Result<Vec<PathBuf>, ScanError> {
     Ok(files)
 }
 
+/// The scan files of a folder, checked at start: at least one of them reads.
+#[derive(Debug, Clone)]
+pub struct ScanFolder {
+    /// Its scan files, sorted by name.
+    pub files: Vec<PathBuf>,
+}
+
+impl ScanFolder {
+    /// Lists `dir` and reads its files in order until one reads; an error naming the folder and
+    /// why each file failed when none does (or when there is none).
+    pub fn open(dir: &Path) -> Result<ScanFolder, ScanError> {
+        let files = list(dir)?;
+        if files.is_empty() {
+            return Err(ScanError::Empty(dir.to_path_buf()));
+        }
+        let mut failures = Vec::new();
+        for f in &files {
+            match read(f) {
+                Ok(_) => break,
+                Err(e) => failures.push(e.to_string()),
+            }
+        }
+        if failures.len() == files.len() {
+            return Err(ScanError::NoneReadable {
+                dir: dir.to_path_buf(),
+                failures,
+            });
+        }
+        Ok(ScanFolder { files })
+    }
+}
+
 /// Reads a `.pcd` or `.ply` file (chosen by its first bytes).
 pub fn read(path: &Path) -> Result<Scan, ScanError> {
     let bytes = std::fs::read(path).map_err(|source| ScanError::Io {
@@ -74,92 +125,7 @@ pub fn read(path: &Path) -> Result<Scan, ScanError> {
     })
 }
 
-/// A scalar type of a field.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Scalar {
-    I8,
-    U8,
-    I16,
-    U16,
-    I32,
-    U32,
-    F32,
-    F64,
-}
-
-impl Scalar {
-    fn size(self) -> usize {
-        match self {
-            Scalar::I8 | Scalar::U8 => 1,
-            Scalar::I16 | Scalar::U16 => 2,
-            Scalar::I32 | Scalar::U32 | Scalar::F32 => 4,
-            Scalar::F64 => 8,
-        }
-    }
-
-    fn read(self, b: &[u8], big_endian: bool) -> f64 {
-        macro_rules! rd {
-            ($t:ty, $n:expr) => {{
-                let mut a = [0u8; $n];
-                a.copy_from_slice(&b[..$n]);
-                (if big_endian {
-                    <$t>::from_be_bytes(a)
-                } else {
-                    <$t>::from_le_bytes(a)
-                }) as f64
-            }};
-        }
-        match self {
-            Scalar::I8 => b[0] as i8 as f64,
-            Scalar::U8 => b[0] as f64,
-            Scalar::I16 => rd!(i16, 2),
-            Scalar::U16 => rd!(u16, 2),
-            Scalar::I32 => rd!(i32, 4),
-            Scalar::U32 => rd!(u32, 4),
-            Scalar::F32 => rd!(f32, 4),
-            Scalar::F64 => rd!(f64, 8),
-        }
-    }
-}
-
-/// A field of a record: name, type, element count.
-#[derive(Debug, Clone)]
-struct Field {
-    name: String,
-    ty: Scalar,
-    count: usize,
-}
-
-/// Index of the record's x, y, z (and intensity) fields, with their byte offsets.
-struct Layout {
-    offsets: Vec<usize>,
-    record: usize,
-    xyz: [usize; 3],
-    intensity: Option<usize>,
-}
-
-fn layout(fields: &[Field]) -> Result<Layout, String> {
-    let mut offsets = Vec::with_capacity(fields.len());
-    let mut off = 0usize;
-    for f in fields {
-        offsets.push(off);
-        off = off
-            .checked_add(f.ty.size().checked_mul(f.count).ok_or("field too large")?)
-            .ok_or("record too large")?;
-    }
-    let find = |n: &str| fields.iter().position(|f| f.name == n);
-    let xyz = match (find("x"), find("y"), find("z")) {
-        (Some(x), Some(y), Some(z)) => [x, y, z],
-        _ => return Err("no x, y and z fields".into()),
-    };
-    Ok(Layout {
-        offsets,
-        record: off,
-        xyz,
-        intensity: find("intensity"),
-    })
-}
-
+/// Collects points, dropping non-finite ones.
 #[derive(Default)]
 struct Collect {
     points: Vec<[f32; 3]>,
@@ -188,269 +154,152 @@ impl Collect {
     }
 }
 
-/// Splits the header (text lines up to and including the one `is_last` accepts) from the body.
-fn split_header(
-    bytes: &[u8],
-    is_last: impl Fn(&str) -> bool,
-) -> Result<(Vec<String>, &[u8]), String> {
-    let mut lines = Vec::new();
-    let mut pos = 0;
-    while pos < bytes.len() {
-        let end = bytes[pos..]
-            .iter()
-            .position(|&b| b == b'\n')
-            .map_or(bytes.len(), |e| pos + e);
-        let line = std::str::from_utf8(&bytes[pos..end])
-            .map_err(|_| "header is not text".to_string())?
-            .trim()
-            .to_string();
-        pos = (end + 1).min(bytes.len());
-        let last = is_last(&line);
-        lines.push(line);
-        if last {
-            return Ok((lines, &bytes[pos..]));
-        }
-        if lines.len() > 1000 {
-            break;
-        }
-    }
-    Err("header not terminated".into())
+/// The first value of a PCD field as f64.
+fn pcd_value(f: &Field) -> Option<f64> {
+    Some(match f {
+        Field::I8(v) => f64::from(*v.first()?),
+        Field::I16(v) => f64::from(*v.first()?),
+        Field::I32(v) => f64::from(*v.first()?),
+        Field::I64(v) => *v.first()? as f64,
+        Field::U8(v) => f64::from(*v.first()?),
+        Field::U16(v) => f64::from(*v.first()?),
+        Field::U32(v) => f64::from(*v.first()?),
+        Field::U64(v) => *v.first()? as f64,
+        Field::F32(v) => f64::from(*v.first()?),
+        Field::F64(v) => *v.first()?,
+    })
 }
 
-fn parse_pcd(bytes: &[u8]) -> Result<Scan, String> {
-    let (lines, body) = split_header(bytes, |l| l.starts_with("DATA"))?;
-    let mut names = Vec::new();
-    let mut sizes = Vec::new();
-    let mut types = Vec::new();
-    let mut counts = Vec::new();
-    let mut points: Option<usize> = None;
-    let mut width_height = (None::<usize>, None::<usize>);
-    let mut data = "";
-    for l in &lines {
-        let mut it = l.split_whitespace();
-        let key = it.next().unwrap_or("");
-        let rest: Vec<&str> = it.collect();
-        let nums = |v: &[&str]| -> Result<Vec<usize>, String> {
-            v.iter()
-                .map(|s| {
-                    s.parse::<usize>()
-                        .map_err(|_| format!("bad number `{s}` in `{l}`"))
-                })
-                .collect()
-        };
-        match key {
-            "FIELDS" => names = rest.iter().map(|s| s.to_string()).collect(),
-            "SIZE" => sizes = nums(&rest)?,
-            "TYPE" => types = rest.iter().map(|s| s.to_string()).collect(),
-            "COUNT" => counts = nums(&rest)?,
-            "POINTS" => points = nums(&rest)?.first().copied(),
-            "WIDTH" => width_height.0 = nums(&rest)?.first().copied(),
-            "HEIGHT" => width_height.1 = nums(&rest)?.first().copied(),
-            "DATA" => data = rest.first().copied().unwrap_or(""),
-            _ => {}
-        }
+/// Checks a binary body's declared size against what the file holds, before pcd-rs allocates
+/// for it.
+fn check_pcd_body(bytes: &[u8]) -> Result<PcdMeta, String> {
+    let mut cur = Cursor::new(bytes);
+    let meta = PcdMeta::from_reader(&mut cur).map_err(|e| e.to_string())?;
+    let body = &bytes[(cur.position() as usize).min(bytes.len())..];
+    let record = meta
+        .field_defs
+        .iter()
+        .try_fold(0usize, |acc, f| {
+            f.kind
+                .byte_size()
+                .checked_mul(usize::try_from(f.count).ok()?)
+                .and_then(|s| acc.checked_add(s))
+        })
+        .ok_or("the record size overflows")?;
+    let n = usize::try_from(meta.num_points).map_err(|_| "POINTS too large")?;
+    let need = n.checked_mul(record).ok_or("POINTS too large")?;
+    if meta.width.checked_mul(meta.height) != Some(meta.num_points) {
+        return Err(format!(
+            "WIDTH {} x HEIGHT {} is not POINTS {}",
+            meta.width, meta.height, meta.num_points
+        ));
     }
-    if names.is_empty() || sizes.len() != names.len() || types.len() != names.len() {
-        return Err("FIELDS, SIZE and TYPE must list the same number of fields".into());
-    }
-    if counts.is_empty() {
-        counts = vec![1; names.len()];
-    }
-    if counts.len() != names.len() {
-        return Err("COUNT must list one count per field".into());
-    }
-    let mut fields = Vec::with_capacity(names.len());
-    for i in 0..names.len() {
-        let ty = match (types[i].as_str(), sizes[i]) {
-            ("F", 4) => Scalar::F32,
-            ("F", 8) => Scalar::F64,
-            ("I", 1) => Scalar::I8,
-            ("I", 2) => Scalar::I16,
-            ("I", 4) => Scalar::I32,
-            ("U", 1) => Scalar::U8,
-            ("U", 2) => Scalar::U16,
-            ("U", 4) => Scalar::U32,
-            (t, s) => return Err(format!("unsupported field type {t}{s} for `{}`", names[i])),
-        };
-        fields.push(Field {
-            name: names[i].clone(),
-            ty,
-            count: counts[i],
-        });
-    }
-    let n = match (points, width_height) {
-        (Some(n), _) => n,
-        (None, (Some(w), Some(h))) => w.checked_mul(h).ok_or("WIDTH * HEIGHT overflows")?,
-        _ => return Err("no POINTS (or WIDTH and HEIGHT)".into()),
-    };
-    let lay = layout(&fields)?;
-    let mut out = Collect::default();
-    match data {
-        "ascii" => {
-            let text = std::str::from_utf8(body).map_err(|_| "ASCII data is not text")?;
-            // Column of each field's first element in a line.
-            let mut col = Vec::with_capacity(fields.len());
-            let mut c = 0;
-            for f in &fields {
-                col.push(c);
-                c += f.count;
-            }
-            let mut read = 0;
-            for line in text.lines().map(str::trim).filter(|l| !l.is_empty()) {
-                if read == n {
-                    break;
-                }
-                let vals: Vec<&str> = line.split_whitespace().collect();
-                if vals.len() < c {
-                    return Err(format!("point {read}: {} values, {c} expected", vals.len()));
-                }
-                let num = |k: usize| -> Result<f64, String> {
-                    let s = vals[col[k]];
-                    match s.to_ascii_lowercase().as_str() {
-                        "nan" | "-nan" => Ok(f64::NAN),
-                        _ => s
-                            .parse::<f64>()
-                            .map_err(|_| format!("point {read}: bad value `{s}`")),
-                    }
-                };
-                let p = [num(lay.xyz[0])?, num(lay.xyz[1])?, num(lay.xyz[2])?];
-                let i = lay.intensity.map(num).transpose()?;
-                out.push(p, i);
-                read += 1;
-            }
-            if read < n {
-                return Err(format!("{read} points of {n}"));
-            }
-        }
-        "binary" => {
-            let need = n.checked_mul(lay.record).ok_or("POINTS too large")?;
+    match meta.data {
+        DataKind::Ascii => {}
+        DataKind::Binary => {
             if body.len() < need {
                 return Err(format!(
                     "binary data has {} bytes, {need} needed",
                     body.len()
                 ));
             }
-            for r in 0..n {
-                let rec = &body[r * lay.record..(r + 1) * lay.record];
-                let get = |k: usize| fields[k].ty.read(&rec[lay.offsets[k]..], false);
-                let p = [get(lay.xyz[0]), get(lay.xyz[1]), get(lay.xyz[2])];
-                out.push(p, lay.intensity.map(get));
+        }
+        DataKind::BinaryCompressed => {
+            if body.len() < 8 {
+                return Err("binary_compressed data without its sizes".into());
+            }
+            let compressed = u32::from_le_bytes([body[0], body[1], body[2], body[3]]) as usize;
+            let uncompressed = u32::from_le_bytes([body[4], body[5], body[6], body[7]]) as usize;
+            if compressed > body.len() - 8 {
+                return Err(format!(
+                    "binary_compressed data of {compressed} bytes declared, {} in the file",
+                    body.len() - 8
+                ));
+            }
+            if uncompressed != need {
+                return Err(format!(
+                    "binary_compressed data decompresses to {uncompressed} bytes, {n} points of {record} bytes need {need}"
+                ));
             }
         }
-        other => return Err(format!("unsupported DATA `{other}` (ascii and binary are)")),
     }
-    Ok(out.finish(lay.intensity.is_some()))
+    Ok(meta)
 }
 
-fn ply_type(t: &str) -> Option<Scalar> {
-    Some(match t {
-        "char" | "int8" => Scalar::I8,
-        "uchar" | "uint8" => Scalar::U8,
-        "short" | "int16" => Scalar::I16,
-        "ushort" | "uint16" => Scalar::U16,
-        "int" | "int32" => Scalar::I32,
-        "uint" | "uint32" => Scalar::U32,
-        "float" | "float32" => Scalar::F32,
-        "double" | "float64" => Scalar::F64,
+fn parse_pcd(bytes: &[u8]) -> Result<Scan, String> {
+    let meta = check_pcd_body(bytes)?;
+    // pcd-rs leaves PCL's padding fields (`_`) out of its records: index among the others.
+    let find = |n: &str| {
+        meta.field_defs
+            .iter()
+            .filter(|f| !f.is_padding())
+            .position(|f| f.name == n)
+    };
+    let (Some(x), Some(y), Some(z)) = (find("x"), find("y"), find("z")) else {
+        return Err("no x, y and z fields".into());
+    };
+    let ii = find("intensity");
+    let reader = DynReader::from_bytes(bytes).map_err(|e| e.to_string())?;
+    let mut out = Collect::default();
+    let mut read = 0u64;
+    for rec in reader {
+        let rec = rec.map_err(|e| format!("point {read}: {e}"))?;
+        let get = |k: usize| rec.0.get(k).and_then(pcd_value).unwrap_or(f64::NAN);
+        out.push([get(x), get(y), get(z)], ii.map(get));
+        read += 1;
+    }
+    if read < meta.num_points {
+        return Err(format!("{read} points of {}", meta.num_points));
+    }
+    Ok(out.finish(ii.is_some()))
+}
+
+fn ply_value(p: &Property) -> Option<f64> {
+    Some(match p {
+        Property::Char(v) => f64::from(*v),
+        Property::UChar(v) => f64::from(*v),
+        Property::Short(v) => f64::from(*v),
+        Property::UShort(v) => f64::from(*v),
+        Property::Int(v) => f64::from(*v),
+        Property::UInt(v) => f64::from(*v),
+        Property::Float(v) => f64::from(*v),
+        Property::Double(v) => *v,
         _ => return None,
     })
 }
 
 fn parse_ply(bytes: &[u8]) -> Result<Scan, String> {
-    let (lines, body) = split_header(bytes, |l| l == "end_header")?;
-    let mut format = "";
-    let mut n = None;
-    let mut fields = Vec::new();
-    let mut in_vertex = false;
-    let mut elements = 0;
-    for l in &lines {
-        let w: Vec<&str> = l.split_whitespace().collect();
-        match w.as_slice() {
-            ["format", f, ..] => format = f,
-            ["element", name, count] => {
-                elements += 1;
-                in_vertex = *name == "vertex";
-                if in_vertex {
-                    if elements != 1 {
-                        return Err("the vertex element must come first".into());
-                    }
-                    n = Some(
-                        count
-                            .parse::<usize>()
-                            .map_err(|_| format!("bad count in `{l}`"))?,
-                    );
-                }
-            }
-            ["property", "list", ..] if in_vertex => {
-                return Err("list properties in the vertex element are not supported".into());
-            }
-            ["property", ty, name] if in_vertex => {
-                let ty = ply_type(ty).ok_or_else(|| format!("unknown property type in `{l}`"))?;
-                fields.push(Field {
-                    name: name.to_string(),
-                    ty,
-                    count: 1,
-                });
-            }
-            _ => {}
+    let parser = Parser::<DefaultElement>::new();
+    let ply = parser
+        .read_ply(&mut Cursor::new(bytes))
+        .map_err(|e| e.to_string())?;
+    let def = ply
+        .header
+        .elements
+        .get("vertex")
+        .ok_or("no vertex element")?;
+    for k in ["x", "y", "z"] {
+        match def.properties.get(k) {
+            Some(_) => {}
+            None => return Err(format!("the vertex element has no `{k}` property")),
         }
     }
-    let n = n.ok_or("no vertex element")?;
-    let lay = layout(&fields)?;
+    let has_i = def.properties.contains_key("intensity");
+    let vertices = ply.payload.get("vertex").map_or(&[][..], Vec::as_slice);
+    if vertices.len() != def.count {
+        return Err(format!("{} vertices of {}", vertices.len(), def.count));
+    }
     let mut out = Collect::default();
-    match format {
-        "ascii" => {
-            let text = std::str::from_utf8(body).map_err(|_| "ASCII data is not text")?;
-            let mut read = 0;
-            for line in text.lines().map(str::trim).filter(|l| !l.is_empty()) {
-                if read == n {
-                    break;
-                }
-                let vals: Vec<&str> = line.split_whitespace().collect();
-                if vals.len() < fields.len() {
-                    return Err(format!(
-                        "vertex {read}: {} values, {} expected",
-                        vals.len(),
-                        fields.len()
-                    ));
-                }
-                let num = |k: usize| -> Result<f64, String> {
-                    let s = vals[k];
-                    match s.to_ascii_lowercase().as_str() {
-                        "nan" | "-nan" => Ok(f64::NAN),
-                        _ => s
-                            .parse::<f64>()
-                            .map_err(|_| format!("vertex {read}: bad value `{s}`")),
-                    }
-                };
-                let p = [num(lay.xyz[0])?, num(lay.xyz[1])?, num(lay.xyz[2])?];
-                let i = lay.intensity.map(num).transpose()?;
-                out.push(p, i);
-                read += 1;
-            }
-            if read < n {
-                return Err(format!("{read} vertices of {n}"));
-            }
-        }
-        "binary_little_endian" | "binary_big_endian" => {
-            let be = format == "binary_big_endian";
-            let need = n.checked_mul(lay.record).ok_or("vertex count too large")?;
-            if body.len() < need {
-                return Err(format!(
-                    "binary data has {} bytes, {need} needed",
-                    body.len()
-                ));
-            }
-            for r in 0..n {
-                let rec = &body[r * lay.record..(r + 1) * lay.record];
-                let get = |k: usize| fields[k].ty.read(&rec[lay.offsets[k]..], be);
-                let p = [get(lay.xyz[0]), get(lay.xyz[1]), get(lay.xyz[2])];
-                out.push(p, lay.intensity.map(get));
-            }
-        }
-        other => return Err(format!("unsupported PLY format `{other}`")),
+    for (k, v) in vertices.iter().enumerate() {
+        let get = |n: &str| {
+            v.get(n)
+                .and_then(ply_value)
+                .ok_or_else(|| format!("vertex {k}: `{n}` is not a number"))
+        };
+        let i = if has_i { Some(get("intensity")?) } else { None };
+        out.push([get("x")?, get("y")?, get("z")?], i);
     }
-    Ok(out.finish(lay.intensity.is_some()))
+    Ok(out.finish(has_i))
 }
 
 #[cfg(test)]
@@ -459,6 +308,45 @@ mod tests {
 
     fn pts() -> Vec<[f32; 3]> {
         vec![[1.0, 2.0, 3.0], [-0.5, 0.25, 7.125], [10.0, -3.0, 0.0]]
+    }
+
+    fn fixtures() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/pcl")
+    }
+
+    #[test]
+    fn every_pcl_fixture_reads_with_its_counts() {
+        // (file, points kept, NaN points dropped, intensity?). The organised 640 x 480 depth
+        // frames have NaN where the camera saw nothing; counts from the files' headers
+        // (POINTS) and a separate count of their finite points (Open3D, remove_non_finite).
+        let cases = [
+            ("frame_20121214T142255.814212.pcd", 271_575, 35_625),
+            ("frame_20121214T142256.068683.pcd", 271_395, 35_805),
+            ("frame_20121214T142256.332395.pcd", 271_328, 35_872),
+            ("car6.pcd", 10_031, 0),
+            ("bunny.pcd", 397, 0),
+            ("cube.ply", 24, 0),
+        ];
+        for (f, kept, nan) in cases {
+            let s = read(&fixtures().join(f)).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!((s.points.len(), s.dropped_nan), (kept, nan), "{f}");
+            assert!(s.intensity.is_none());
+            assert!(s.points.iter().flatten().all(|v| v.is_finite()));
+        }
+        // The car is 70-80 m away; the bunny is 15 cm tall; the cube a unit cube.
+        let car = read(&fixtures().join("car6.pcd")).unwrap();
+        let r: Vec<f32> = car
+            .points
+            .iter()
+            .map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt())
+            .collect();
+        assert!(
+            r.iter().all(|&r| (60.0..90.0).contains(&r)),
+            "{:?}",
+            r.iter().cloned().fold(f32::MAX, f32::min)
+        );
+        let bunny = read(&fixtures().join("bunny.pcd")).unwrap();
+        assert_eq!(bunny.points[0], [0.0054216, 0.11349, 0.040749]);
     }
 
     #[test]
@@ -473,13 +361,16 @@ mod tests {
     }
 
     #[test]
-    fn pcd_binary_with_doubles_and_padding_fields() {
-        let mut b = b"VERSION 0.7\nFIELDS rgb x y z\nSIZE 4 8 8 8\nTYPE U F F F\nCOUNT 1 1 1 1\nWIDTH 3\nHEIGHT 1\nPOINTS 3\nDATA binary\n".to_vec();
+    fn pcd_binary_with_doubles_padding_and_counts() {
+        // PCL's padding fields (`_`) and a field with COUNT 3 between the coordinates.
+        let mut b = b"VERSION 0.7\nFIELDS rgb x _ y z normal\nSIZE 4 8 1 8 8 4\nTYPE U F U F F F\nCOUNT 1 1 3 1 1 3\nWIDTH 3\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 3\nDATA binary\n".to_vec();
         for p in pts() {
             b.extend(7u32.to_le_bytes());
-            for v in p {
-                b.extend((v as f64).to_le_bytes());
-            }
+            b.extend(f64::from(p[0]).to_le_bytes());
+            b.extend([0u8; 3]);
+            b.extend(f64::from(p[1]).to_le_bytes());
+            b.extend(f64::from(p[2]).to_le_bytes());
+            b.extend([0u8; 12]);
         }
         let s = parse_pcd(&b).unwrap();
         assert_eq!(s.points, pts());
@@ -517,18 +408,42 @@ mod tests {
 
     #[test]
     fn malformed_files_are_errors() {
+        let compressed = {
+            let mut b = b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA binary_compressed\n".to_vec();
+            // Declares 4 GB of compressed data.
+            b.extend(u32::MAX.to_le_bytes());
+            b.extend(24u32.to_le_bytes());
+            b
+        };
         for bad in [
             &b""[..],
             b"ply\nformat ascii 1.0\n",
             b"ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nend_header\n1\n2\n",
             b"ply\nformat ascii 1.0\nelement vertex 99999999999\nproperty float x\nproperty float y\nproperty float z\nend_header\n",
-            b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nPOINTS 2\nDATA binary_compressed\n",
+            b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA binary_compressed\n",
+            &compressed,
             b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4\nTYPE F F F\nPOINTS 2\nDATA ascii\n1 2 3\n",
-            b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nPOINTS 2\nDATA ascii\n1 2 3\n",
-            b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nPOINTS 18446744073709551615\nDATA binary\n",
+            b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\n1 2 3\n",
+            b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 18446744073709551615\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 18446744073709551615\nDATA binary\n",
+            b"VERSION 0.7\nFIELDS a b c\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 1\nDATA ascii\n1 2 3\n",
         ] {
             let r = if bad.starts_with(b"ply") { parse_ply(bad) } else { parse_pcd(bad) };
             assert!(r.is_err(), "{:?}", String::from_utf8_lossy(bad));
         }
+    }
+
+    #[test]
+    fn a_folder_without_a_readable_scan_is_an_error_naming_each_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let e = ScanFolder::open(dir.path()).unwrap_err();
+        assert!(matches!(e, ScanError::Empty(_)), "{e}");
+        std::fs::write(dir.path().join("a.pcd"), b"not a pcd").unwrap();
+        std::fs::write(dir.path().join("b.ply"), b"ply\nformat ascii 1.0\n").unwrap();
+        let e = ScanFolder::open(dir.path()).unwrap_err().to_string();
+        assert!(e.contains(&dir.path().display().to_string()), "{e}");
+        assert!(e.contains("a.pcd") && e.contains("b.ply"), "{e}");
+        std::fs::copy(fixtures().join("cube.ply"), dir.path().join("c.ply")).unwrap();
+        let f = ScanFolder::open(dir.path()).unwrap();
+        assert_eq!(f.files.len(), 3);
     }
 }
