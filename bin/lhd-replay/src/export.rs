@@ -6,20 +6,13 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use lcm_codec::Message;
 use lcm_log::{Event, LogItem, LogReader};
 use lhd_msgs::{CollisionStatus, Heartbeat, Inclination, PointCloud, SimTruth, TruckPose};
 
+use crate::cloud_files::{self, CloudFormat};
 use crate::types;
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum CloudFormat {
-    /// ASCII PLY (x y z, plus intensity, label and role when present).
-    Ply,
-    /// ASCII PCD v0.7 (same fields).
-    Pcd,
-}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum TableFormat {
@@ -40,7 +33,9 @@ pub struct ExportArgs {
     /// Only channels matching this regular expression (anchored, as LCM's).
     #[arg(long, default_value = ".*")]
     channels: String,
-    /// File format of point clouds.
+    /// File format of point clouds (x y z, then intensity, label and role when present):
+    /// `ply` (ASCII), `ply-binary`, `pcd` (ASCII), `pcd-binary`, `pcd-compressed` (PCL's
+    /// `binary_compressed`).
     #[arg(long, value_enum, default_value = "ply")]
     cloud_format: CloudFormat,
     /// File format of the other channels.
@@ -335,14 +330,10 @@ impl Exporter {
             .clouds
             .get_mut(&e.channel)
             .context("cloud index just inserted")?;
-        let ext = match self.cloud_format {
-            CloudFormat::Ply => "ply",
-            CloudFormat::Pcd => "pcd",
-        };
-        let name = format!("{stem}_{:06}.{ext}", *n);
+        let name = format!("{stem}_{:06}.{}", *n, self.cloud_format.extension());
         let path = self.dir.join(&name);
         let mut out = create(&path, self.overwrite)?;
-        write_cloud(&mut out, m, self.cloud_format)
+        cloud_files::write(&mut out, m, self.cloud_format)
             .and_then(|()| out.flush().map_err(Into::into))
             .with_context(|| format!("writing {}", path.display()))?;
         writeln!(
@@ -389,82 +380,6 @@ impl Exporter {
             }
         }
     }
-}
-
-/// Writes one cloud as ASCII PLY or PCD: x y z, then intensity, label and role when present.
-fn write_cloud(out: &mut impl Write, m: &PointCloud, format: CloudFormat) -> Result<()> {
-    let n = m.x.len();
-    if m.y.len() != n || m.z.len() != n {
-        bail!("x, y and z have different lengths");
-    }
-    let has_i = m.intensity.len() == n && n > 0;
-    let has_l = m.label.len() == n && n > 0;
-    let has_r = m.role.len() == n && n > 0;
-    match format {
-        CloudFormat::Ply => {
-            writeln!(out, "ply\nformat ascii 1.0")?;
-            writeln!(
-                out,
-                "comment lhd-guard point_cloud_t utime {} seq {} frame {}",
-                m.utime, m.seq, m.frame
-            )?;
-            writeln!(out, "element vertex {n}")?;
-            writeln!(out, "property float x\nproperty float y\nproperty float z")?;
-            if has_i {
-                writeln!(out, "property float intensity")?;
-            }
-            if has_l {
-                writeln!(out, "property short label")?;
-            }
-            if has_r {
-                writeln!(out, "property char role")?;
-            }
-            writeln!(out, "end_header")?;
-        }
-        CloudFormat::Pcd => {
-            let mut fields = vec!["x", "y", "z"];
-            let mut sizes = vec!["4", "4", "4"];
-            let mut types = vec!["F", "F", "F"];
-            for (has, f, sz, t) in [
-                (has_i, "intensity", "4", "F"),
-                (has_l, "label", "2", "I"),
-                (has_r, "role", "1", "I"),
-            ] {
-                if has {
-                    fields.push(f);
-                    sizes.push(sz);
-                    types.push(t);
-                }
-            }
-            let k = fields.len();
-            writeln!(
-                out,
-                "# .PCD v0.7 - lhd-guard point_cloud_t utime {} seq {} frame {}",
-                m.utime, m.seq, m.frame
-            )?;
-            writeln!(out, "VERSION 0.7")?;
-            writeln!(out, "FIELDS {}", fields.join(" "))?;
-            writeln!(out, "SIZE {}", sizes.join(" "))?;
-            writeln!(out, "TYPE {}", types.join(" "))?;
-            writeln!(out, "COUNT {}", vec!["1"; k].join(" "))?;
-            writeln!(out, "WIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0")?;
-            writeln!(out, "POINTS {n}\nDATA ascii")?;
-        }
-    }
-    for i in 0..n {
-        write!(out, "{:?} {:?} {:?}", m.x[i], m.y[i], m.z[i])?;
-        if has_i {
-            write!(out, " {:?}", m.intensity[i])?;
-        }
-        if has_l {
-            write!(out, " {}", m.label[i])?;
-        }
-        if has_r {
-            write!(out, " {}", m.role[i])?;
-        }
-        writeln!(out)?;
-    }
-    Ok(())
 }
 
 pub fn run(a: ExportArgs) -> Result<ExitCode> {

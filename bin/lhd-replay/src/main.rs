@@ -4,12 +4,14 @@
 //!   `--loop`, `--start`/`--end` offsets in seconds, a channel regex and renaming, a progress bar
 //!   with the log time, and pause/resume from the keyboard (space) on a terminal.
 //! * `info LOG`: channels, counts, rates, sizes, duration and message types (`--json`).
-//! * `export LOG --out DIR`: point clouds as PLY or PCD files, other channels as CSV or JSON lines.
+//! * `export LOG --out DIR`: point clouds as PLY (ASCII, binary) or PCD (ascii, binary,
+//!   binary_compressed) files, other channels as CSV or JSON lines.
 //! * `repair LOG OUT`: a clean copy with every intact event.
 //!
 //! A damaged log (cut off, garbage inside) yields every intact event; each command says what it
 //! skipped.
 
+mod cloud_files;
 mod export;
 mod info;
 mod play;
