@@ -28,8 +28,17 @@ pub struct ExportArgs {
     log: PathBuf,
     /// Output folder (created if missing; existing files in it are not overwritten unless
     /// --overwrite).
-    #[arg(long, short)]
-    out: PathBuf,
+    #[arg(long, short, required_unless_present = "mcap", conflicts_with = "mcap")]
+    out: Option<PathBuf>,
+    /// Write one MCAP file for Foxglove Studio instead of a folder: clouds as
+    /// foxglove.PointCloud, the other messages as plottable JSON, the bucket, the truck and the
+    /// closest pair as scene entities, the frames as transforms.
+    #[arg(long, value_name = "FILE.mcap")]
+    mcap: Option<PathBuf>,
+    /// With --mcap: the machine description the scene and transforms come from. Default: the
+    /// config folder's machine.toml (no scene when there is none).
+    #[arg(long, value_name = "FILE", requires = "mcap")]
+    machine: Option<PathBuf>,
     /// Only channels matching this regular expression (anchored, as LCM's).
     #[arg(long, default_value = ".*")]
     channels: String,
@@ -48,7 +57,7 @@ pub struct ExportArgs {
 
 /// One value of a flattened message.
 #[derive(Debug, Clone)]
-enum Cell {
+pub(crate) enum Cell {
     I(i64),
     F(f64),
     S(String),
@@ -58,13 +67,13 @@ enum Cell {
     Var(Vec<Cell>),
 }
 
-type Row = Vec<(&'static str, Cell)>;
+pub(crate) type Row = Vec<(&'static str, Cell)>;
 
 fn s(v: &str) -> Cell {
     Cell::S(v.to_owned())
 }
 
-fn fields(data: &[u8]) -> Option<Result<Row, lcm_codec::DecodeError>> {
+pub(crate) fn fields(data: &[u8]) -> Option<Result<Row, lcm_codec::DecodeError>> {
     let fp = types::fingerprint(data)?;
     let row = if fp == Inclination::FINGERPRINT {
         Inclination::decode(data).map(|m| {
@@ -201,7 +210,7 @@ fn cell_csv(c: &Cell) -> String {
     }
 }
 
-fn cell_json(c: &Cell) -> serde_json::Value {
+pub(crate) fn cell_json(c: &Cell) -> serde_json::Value {
     use serde_json::Value;
     match c {
         Cell::I(v) => Value::from(*v),
@@ -385,11 +394,13 @@ impl Exporter {
 pub fn run(a: ExportArgs) -> Result<ExitCode> {
     let re = regex::Regex::new(&format!("^(?:{})$", a.channels))
         .with_context(|| format!("--channels {:?} is not a regular expression", a.channels))?;
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("cannot create {}", a.out.display()))?;
+    let Some(out) = a.out.clone() else {
+        return mcap(&a, &re);
+    };
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let mut reader = LogReader::open(&a.log)?;
     let mut ex = Exporter {
-        dir: a.out.clone(),
+        dir: out.clone(),
         cloud_format: a.cloud_format,
         format: a.format,
         overwrite: a.overwrite,
@@ -431,10 +442,52 @@ pub fn run(a: ExportArgs) -> Result<ExitCode> {
             reader.skipped_bytes()
         );
     }
-    println!("exported to {}", a.out.display());
+    println!("exported to {}", out.display());
     Ok(if bad > 0 {
         ExitCode::from(2)
     } else {
         ExitCode::SUCCESS
+    })
+}
+
+/// `--mcap`: the whole log as one MCAP file.
+fn mcap(a: &ExportArgs, re: &regex::Regex) -> Result<ExitCode> {
+    let path = a.mcap.as_deref().context("--out or --mcap")?;
+    let machine_path = match &a.machine {
+        Some(p) => Some(p.clone()),
+        None => lhd_app::config::default_path("machine.toml").ok(),
+    };
+    let scene = match &machine_path {
+        Some(p) => {
+            let m: lhd_kinematics::MachineConfig = lhd_app::config::load(p, &[])?;
+            println!("scene and transforms from {}", p.display());
+            Some(crate::mcap_export::Scene::new(&m).with_context(|| format!("{}", p.display()))?)
+        }
+        None => {
+            eprintln!("no machine.toml found: no scene and no transforms (pass --machine FILE)");
+            None
+        }
+    };
+    let s = crate::mcap_export::export(&a.log, path, a.overwrite, re, scene.as_ref())?;
+    for (topic, n) in &s.topics {
+        println!("{topic}: {n} messages");
+    }
+    for (ch, n) in &s.unknown {
+        println!("{ch}: {n} messages of a type not exported");
+    }
+    if s.no_bucket_pose > 0 {
+        println!(
+            "{} angle samples without a bucket pose (no kinematic solution)",
+            s.no_bucket_pose
+        );
+    }
+    for (ch, n) in &s.undecodable {
+        println!("{ch}: {n} undecodable messages skipped");
+    }
+    println!("exported to {}", path.display());
+    Ok(if s.undecodable.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(2)
     })
 }

@@ -5,7 +5,8 @@
 //!   with the log time, and pause/resume from the keyboard (space) on a terminal.
 //! * `info LOG`: channels, counts, rates, sizes, duration and message types (`--json`).
 //! * `export LOG --out DIR`: point clouds as PLY (ASCII, binary) or PCD (ascii, binary,
-//!   binary_compressed) files, other channels as CSV or JSON lines.
+//!   binary_compressed) files, other channels as CSV or JSON lines; `export LOG --mcap FILE`:
+//!   one MCAP file for Foxglove Studio (`mcap_export.rs`).
 //! * `repair LOG OUT`: a clean copy with every intact event.
 //!
 //! A damaged log (cut off, garbage inside) yields every intact event; each command says what it
@@ -13,7 +14,9 @@
 
 mod cloud_files;
 mod export;
+mod foxglove;
 mod info;
+mod mcap_export;
 mod play;
 mod types;
 
