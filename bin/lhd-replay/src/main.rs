@@ -8,6 +8,7 @@
 //!   binary_compressed) files, other channels as CSV or JSON lines; `export LOG --mcap FILE`:
 //!   one MCAP file for Foxglove Studio (`mcap_export.rs`).
 //! * `repair LOG OUT`: a clean copy with every intact event.
+//! * `import BAG.mcap OUT`: a ROS 2 bag as an LCM log (`mcap_import.rs`, `config/ros2-import.toml`).
 //!
 //! A damaged log (cut off, garbage inside) yields every intact event; each command says what it
 //! skipped.
@@ -17,7 +18,9 @@ mod export;
 mod foxglove;
 mod info;
 mod mcap_export;
+mod mcap_import;
 mod play;
+mod ros2;
 mod types;
 
 use std::path::PathBuf;
@@ -44,6 +47,8 @@ enum Command {
     Export(export::ExportArgs),
     /// Write a clean copy of a damaged log: every intact event, nothing else.
     Repair(RepairArgs),
+    /// Read a ROS 2 bag (rosbag2 MCAP: sensor_msgs/PointCloud2, Float64 angles) into an LCM log.
+    Import(mcap_import::ImportArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -72,6 +77,7 @@ fn main() -> ExitCode {
         Command::Info(a) => info::run(a),
         Command::Export(a) => export::run(a),
         Command::Repair(a) => repair(a),
+        Command::Import(a) => mcap_import::run(a),
     };
     match r {
         Ok(code) => code,
