@@ -42,7 +42,9 @@ pub fn delays(file: &Path) -> Result<Vec<ChannelDelays>> {
         if lhd_msgs::type_name_for_fingerprint(fp).is_none() {
             continue;
         }
-        let Some(u) = ev.data.get(8..16) else { continue };
+        let Some(u) = ev.data.get(8..16) else {
+            continue;
+        };
         let utime = i64::from_be_bytes(u.try_into().expect("8 bytes"));
         per.entry(ev.channel.clone())
             .or_default()

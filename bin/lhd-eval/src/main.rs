@@ -227,7 +227,9 @@ fn real_main(cli: Cli) -> Result<ExitCode> {
         Some(Command::Crosscheck(a)) => cmd_crosscheck(&ctx, &a),
         Some(Command::Delays(a)) => {
             let rows = delays::delays(&a.file)?;
-            emit(&a.out, &serde_json::to_value(&rows)?, || delays::print(&rows))?;
+            emit(&a.out, &serde_json::to_value(&rows)?, || {
+                delays::print(&rows)
+            })?;
             Ok(ExitCode::SUCCESS)
         }
         Some(Command::Log(a)) => {

@@ -6,20 +6,13 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use lcm_codec::Message;
 use lcm_log::{Event, LogItem, LogReader};
-use lhd_msgs::{CollisionStatus, Heartbeat, Inclination, PointCloud, SimTruth, TruckPose};
+use lhd_msgs::{CollisionStatus, Heartbeat, Inclination, LhdPose, PointCloud, SimTruth, TruckPose};
 
+use crate::cloud_files::{self, CloudFormat};
 use crate::types;
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum CloudFormat {
-    /// ASCII PLY (x y z, plus intensity, label and role when present).
-    Ply,
-    /// ASCII PCD v0.7 (same fields).
-    Pcd,
-}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum TableFormat {
@@ -35,12 +28,23 @@ pub struct ExportArgs {
     log: PathBuf,
     /// Output folder (created if missing; existing files in it are not overwritten unless
     /// --overwrite).
-    #[arg(long, short)]
-    out: PathBuf,
+    #[arg(long, short, required_unless_present = "mcap", conflicts_with = "mcap")]
+    out: Option<PathBuf>,
+    /// Write one MCAP file for Foxglove Studio instead of a folder: clouds as
+    /// foxglove.PointCloud, the other messages as plottable JSON, the bucket, the truck and the
+    /// closest pair as scene entities, the frames as transforms.
+    #[arg(long, value_name = "FILE.mcap")]
+    mcap: Option<PathBuf>,
+    /// With --mcap: the machine description the scene and transforms come from. Default: the
+    /// config folder's machine.toml (no scene when there is none).
+    #[arg(long, value_name = "FILE", requires = "mcap")]
+    machine: Option<PathBuf>,
     /// Only channels matching this regular expression (anchored, as LCM's).
     #[arg(long, default_value = ".*")]
     channels: String,
-    /// File format of point clouds.
+    /// File format of point clouds (x y z, then intensity, label and role when present):
+    /// `ply` (ASCII), `ply-binary`, `pcd` (ASCII), `pcd-binary`, `pcd-compressed` (PCL's
+    /// `binary_compressed`).
     #[arg(long, value_enum, default_value = "ply")]
     cloud_format: CloudFormat,
     /// File format of the other channels.
@@ -53,7 +57,7 @@ pub struct ExportArgs {
 
 /// One value of a flattened message.
 #[derive(Debug, Clone)]
-enum Cell {
+pub(crate) enum Cell {
     I(i64),
     F(f64),
     S(String),
@@ -63,13 +67,13 @@ enum Cell {
     Var(Vec<Cell>),
 }
 
-type Row = Vec<(&'static str, Cell)>;
+pub(crate) type Row = Vec<(&'static str, Cell)>;
 
 fn s(v: &str) -> Cell {
     Cell::S(v.to_owned())
 }
 
-fn fields(data: &[u8]) -> Option<Result<Row, lcm_codec::DecodeError>> {
+pub(crate) fn fields(data: &[u8]) -> Option<Result<Row, lcm_codec::DecodeError>> {
     let fp = types::fingerprint(data)?;
     let row = if fp == Inclination::FINGERPRINT {
         Inclination::decode(data).map(|m| {
@@ -108,6 +112,17 @@ fn fields(data: &[u8]) -> Option<Result<Row, lcm_codec::DecodeError>> {
         })
     } else if fp == TruckPose::FINGERPRINT {
         TruckPose::decode(data).map(|m| {
+            vec![
+                ("utime", Cell::I(m.utime)),
+                ("seq", Cell::I(m.seq)),
+                ("position", Cell::Fixed(m.position.to_vec())),
+                ("orientation", Cell::Fixed(m.orientation.to_vec())),
+                ("status", Cell::I(m.status.into())),
+                ("frame", Cell::I(m.frame.into())),
+            ]
+        })
+    } else if fp == LhdPose::FINGERPRINT {
+        LhdPose::decode(data).map(|m| {
             vec![
                 ("utime", Cell::I(m.utime)),
                 ("seq", Cell::I(m.seq)),
@@ -206,7 +221,7 @@ fn cell_csv(c: &Cell) -> String {
     }
 }
 
-fn cell_json(c: &Cell) -> serde_json::Value {
+pub(crate) fn cell_json(c: &Cell) -> serde_json::Value {
     use serde_json::Value;
     match c {
         Cell::I(v) => Value::from(*v),
@@ -335,14 +350,10 @@ impl Exporter {
             .clouds
             .get_mut(&e.channel)
             .context("cloud index just inserted")?;
-        let ext = match self.cloud_format {
-            CloudFormat::Ply => "ply",
-            CloudFormat::Pcd => "pcd",
-        };
-        let name = format!("{stem}_{:06}.{ext}", *n);
+        let name = format!("{stem}_{:06}.{}", *n, self.cloud_format.extension());
         let path = self.dir.join(&name);
         let mut out = create(&path, self.overwrite)?;
-        write_cloud(&mut out, m, self.cloud_format)
+        cloud_files::write(&mut out, m, self.cloud_format)
             .and_then(|()| out.flush().map_err(Into::into))
             .with_context(|| format!("writing {}", path.display()))?;
         writeln!(
@@ -391,90 +402,16 @@ impl Exporter {
     }
 }
 
-/// Writes one cloud as ASCII PLY or PCD: x y z, then intensity, label and role when present.
-fn write_cloud(out: &mut impl Write, m: &PointCloud, format: CloudFormat) -> Result<()> {
-    let n = m.x.len();
-    if m.y.len() != n || m.z.len() != n {
-        bail!("x, y and z have different lengths");
-    }
-    let has_i = m.intensity.len() == n && n > 0;
-    let has_l = m.label.len() == n && n > 0;
-    let has_r = m.role.len() == n && n > 0;
-    match format {
-        CloudFormat::Ply => {
-            writeln!(out, "ply\nformat ascii 1.0")?;
-            writeln!(
-                out,
-                "comment lhd-guard point_cloud_t utime {} seq {} frame {}",
-                m.utime, m.seq, m.frame
-            )?;
-            writeln!(out, "element vertex {n}")?;
-            writeln!(out, "property float x\nproperty float y\nproperty float z")?;
-            if has_i {
-                writeln!(out, "property float intensity")?;
-            }
-            if has_l {
-                writeln!(out, "property short label")?;
-            }
-            if has_r {
-                writeln!(out, "property char role")?;
-            }
-            writeln!(out, "end_header")?;
-        }
-        CloudFormat::Pcd => {
-            let mut fields = vec!["x", "y", "z"];
-            let mut sizes = vec!["4", "4", "4"];
-            let mut types = vec!["F", "F", "F"];
-            for (has, f, sz, t) in [
-                (has_i, "intensity", "4", "F"),
-                (has_l, "label", "2", "I"),
-                (has_r, "role", "1", "I"),
-            ] {
-                if has {
-                    fields.push(f);
-                    sizes.push(sz);
-                    types.push(t);
-                }
-            }
-            let k = fields.len();
-            writeln!(
-                out,
-                "# .PCD v0.7 - lhd-guard point_cloud_t utime {} seq {} frame {}",
-                m.utime, m.seq, m.frame
-            )?;
-            writeln!(out, "VERSION 0.7")?;
-            writeln!(out, "FIELDS {}", fields.join(" "))?;
-            writeln!(out, "SIZE {}", sizes.join(" "))?;
-            writeln!(out, "TYPE {}", types.join(" "))?;
-            writeln!(out, "COUNT {}", vec!["1"; k].join(" "))?;
-            writeln!(out, "WIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0")?;
-            writeln!(out, "POINTS {n}\nDATA ascii")?;
-        }
-    }
-    for i in 0..n {
-        write!(out, "{:?} {:?} {:?}", m.x[i], m.y[i], m.z[i])?;
-        if has_i {
-            write!(out, " {:?}", m.intensity[i])?;
-        }
-        if has_l {
-            write!(out, " {}", m.label[i])?;
-        }
-        if has_r {
-            write!(out, " {}", m.role[i])?;
-        }
-        writeln!(out)?;
-    }
-    Ok(())
-}
-
 pub fn run(a: ExportArgs) -> Result<ExitCode> {
     let re = regex::Regex::new(&format!("^(?:{})$", a.channels))
         .with_context(|| format!("--channels {:?} is not a regular expression", a.channels))?;
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("cannot create {}", a.out.display()))?;
+    let Some(out) = a.out.clone() else {
+        return mcap(&a, &re);
+    };
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let mut reader = LogReader::open(&a.log)?;
     let mut ex = Exporter {
-        dir: a.out.clone(),
+        dir: out.clone(),
         cloud_format: a.cloud_format,
         format: a.format,
         overwrite: a.overwrite,
@@ -516,10 +453,52 @@ pub fn run(a: ExportArgs) -> Result<ExitCode> {
             reader.skipped_bytes()
         );
     }
-    println!("exported to {}", a.out.display());
+    println!("exported to {}", out.display());
     Ok(if bad > 0 {
         ExitCode::from(2)
     } else {
         ExitCode::SUCCESS
+    })
+}
+
+/// `--mcap`: the whole log as one MCAP file.
+fn mcap(a: &ExportArgs, re: &regex::Regex) -> Result<ExitCode> {
+    let path = a.mcap.as_deref().context("--out or --mcap")?;
+    let machine_path = match &a.machine {
+        Some(p) => Some(p.clone()),
+        None => lhd_app::config::default_path("machine.toml").ok(),
+    };
+    let scene = match &machine_path {
+        Some(p) => {
+            let m: lhd_kinematics::MachineConfig = lhd_app::config::load(p, &[])?;
+            println!("scene and transforms from {}", p.display());
+            Some(crate::mcap_export::Scene::new(&m).with_context(|| format!("{}", p.display()))?)
+        }
+        None => {
+            eprintln!("no machine.toml found: no scene and no transforms (pass --machine FILE)");
+            None
+        }
+    };
+    let s = crate::mcap_export::export(&a.log, path, a.overwrite, re, scene.as_ref())?;
+    for (topic, n) in &s.topics {
+        println!("{topic}: {n} messages");
+    }
+    for (ch, n) in &s.unknown {
+        println!("{ch}: {n} messages of a type not exported");
+    }
+    if s.no_bucket_pose > 0 {
+        println!(
+            "{} angle samples without a bucket pose (no kinematic solution)",
+            s.no_bucket_pose
+        );
+    }
+    for (ch, n) in &s.undecodable {
+        println!("{ch}: {n} undecodable messages skipped");
+    }
+    println!("exported to {}", path.display());
+    Ok(if s.undecodable.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(2)
     })
 }

@@ -4,15 +4,23 @@
 //!   `--loop`, `--start`/`--end` offsets in seconds, a channel regex and renaming, a progress bar
 //!   with the log time, and pause/resume from the keyboard (space) on a terminal.
 //! * `info LOG`: channels, counts, rates, sizes, duration and message types (`--json`).
-//! * `export LOG --out DIR`: point clouds as PLY or PCD files, other channels as CSV or JSON lines.
+//! * `export LOG --out DIR`: point clouds as PLY (ASCII, binary) or PCD (ascii, binary,
+//!   binary_compressed) files, other channels as CSV or JSON lines; `export LOG --mcap FILE`:
+//!   one MCAP file for Foxglove Studio (`mcap_export.rs`).
 //! * `repair LOG OUT`: a clean copy with every intact event.
+//! * `import BAG.mcap OUT`: a ROS 2 bag as an LCM log (`mcap_import.rs`, `config/ros2-import.toml`).
 //!
 //! A damaged log (cut off, garbage inside) yields every intact event; each command says what it
 //! skipped.
 
+mod cloud_files;
 mod export;
+mod foxglove;
 mod info;
+mod mcap_export;
+mod mcap_import;
 mod play;
+mod ros2;
 mod types;
 
 use std::path::PathBuf;
@@ -39,6 +47,8 @@ enum Command {
     Export(export::ExportArgs),
     /// Write a clean copy of a damaged log: every intact event, nothing else.
     Repair(RepairArgs),
+    /// Read a ROS 2 bag (rosbag2 MCAP: sensor_msgs/PointCloud2, Float64 angles) into an LCM log.
+    Import(mcap_import::ImportArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -67,6 +77,7 @@ fn main() -> ExitCode {
         Command::Info(a) => info::run(a),
         Command::Export(a) => export::run(a),
         Command::Repair(a) => repair(a),
+        Command::Import(a) => mcap_import::run(a),
     };
     match r {
         Ok(code) => code,

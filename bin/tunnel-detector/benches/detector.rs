@@ -479,9 +479,12 @@ fn bench(c: &mut Criterion) {
     driver_stream(c);
 }
 
+/// One message as a detector receives it: (channel, bytes, arrival).
+type Arrival = (&'static str, Vec<u8>, i64);
+
 /// The messages of the first [`STREAM_SECONDS`] of the default scenario as a detector receives
-/// them: (channel, bytes, arrival), and the scans' indices in it.
-fn stream() -> (Vec<(&'static str, Vec<u8>, i64)>, Vec<usize>) {
+/// them, and the scans' indices in it.
+fn stream() -> (Vec<Arrival>, Vec<usize>) {
     let cfg: SimConfig = read("sim.toml");
     let publishers = cfg.publishers.clone().expect("[publishers] in sim.toml");
     let file: ScenarioFile = read(&publishers.scenario);

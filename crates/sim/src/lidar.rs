@@ -44,7 +44,7 @@ pub enum Hit {
 }
 
 /// `R_BL` of a mount given as `[roll, pitch, yaw]`: `Rz(yaw) * Ry(pitch) * Rx(roll)`, the
-/// URDF / ROS convention, the same as the detectors' machine model (`[lidar_mount] rpy` in
+/// URDF / ROS convention, the same as the detectors' machine model (`[[lidars]] rpy` in
 /// `config/machine.toml`), so one calibration is written the same in both files. A positive
 /// pitch tips the optical axis down (unlike the machine's attitude, where pitch is nose up).
 pub fn mount_rotation(rpy: [f64; 3]) -> UnitQuaternion<f64> {
