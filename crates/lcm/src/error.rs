@@ -6,6 +6,11 @@ use std::os::raw::c_int;
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum Error {
+    /// The URL was refused before liblcm saw it: unknown provider, unknown option or a value
+    /// liblcm cannot read, a network it cannot use, a `tcpq` server that does not answer
+    /// (see [`crate::url`]).
+    #[error("{0}")]
+    InvalidUrl(#[from] crate::url::UrlError),
     /// `lcm_create` returned NULL: a malformed URL, an unknown provider, or (udpm) a socket that
     /// could not be set up, most often because there is no route for multicast.
     #[error(

@@ -46,6 +46,7 @@
 
 mod error;
 pub mod udpm;
+pub mod url;
 
 pub use error::Error;
 pub use lcm_codec::{DecodeError, EncodeError, Message};
@@ -200,9 +201,14 @@ impl Lcm {
     /// When a `udpm://` URL asks for a `recv_buf_size` larger than the kernel allows, a warning
     /// with the fix is logged (`tracing::warn!`, once per process).
     ///
+    /// The URL is checked first ([`url::check`], then [`url::LcmUrl::check_reachable`]): liblcm
+    /// only warns about options it cannot read and aborts the process on a `tcpq` URL with no
+    /// server, so such URLs never reach it.
+    ///
     /// # Errors
-    /// [`Error::Create`] when liblcm refuses the URL (malformed, unknown provider, the multicast
-    /// socket cannot be set up), [`Error::Nul`] for a URL with a NUL byte.
+    /// [`Error::InvalidUrl`] for a URL refused by those checks, [`Error::Create`] when liblcm
+    /// refuses it (most often: the multicast socket cannot be set up), [`Error::Nul`] for a URL
+    /// with a NUL byte.
     pub fn new(url: Option<&str>) -> Result<Lcm, Error> {
         let url = match url {
             Some(u) if !u.is_empty() => u.to_owned(),
@@ -215,6 +221,7 @@ impl Lcm {
             what: "URL",
             value: url.clone(),
         })?;
+        url::check(&url)?.check_reachable(url::TCPQ_CONNECT_TIMEOUT)?;
         if let Some(requested) = udpm::requested_recv_buf(&url)
             && let Some(warning) = udpm::check_receive_buffer(requested)
             && !RECV_BUF_WARNED.swap(true, Ordering::Relaxed)
@@ -497,16 +504,11 @@ fn channel_cstring(channel: &str) -> Result<CString, Error> {
     })
 }
 
-/// Our best explanation of why `lcm_create` returned NULL for `url`.
+/// Our best explanation of why `lcm_create` returned NULL for `url` (which passed
+/// [`url::check`]).
 fn diagnose_create_failure(url: &str) -> String {
-    let Some((provider, _)) = url.split_once("://") else {
-        return "not an LCM URL (expected PROVIDER://NETWORK?OPTIONS, e.g. \
-                udpm://239.255.76.67:7667?ttl=0)"
-            .to_owned();
-    };
-    match provider {
-        "udpm" => match url.parse::<udpm::UdpmUrl>() {
-            Err(e) => e.reason,
+    match url.split_once("://").map(|(p, _)| p) {
+        Some("udpm" | "mpudpm") => match url.parse::<udpm::UdpmUrl>() {
             Ok(u) => format!(
                 "liblcm could not set up a multicast socket on {}:{} (no route for \
                  multicast, the port is unusable, or the group cannot be joined). Without a \
@@ -514,14 +516,13 @@ fn diagnose_create_failure(url: &str) -> String {
                  multicast on && sudo ip route add 224.0.0.0/4 dev lo`",
                 u.group, u.port
             ),
+            Err(e) => e.reason,
         },
-        "file" => {
-            "liblcm could not open the log file (missing, unreadable, or bad options)".to_owned()
+        Some("file") => {
+            "liblcm could not open the log file (unreadable, or its folder is missing)".to_owned()
         }
-        "memq" => "the memq provider takes no network or options: use `memq://`".to_owned(),
-        other => format!(
-            "unknown provider `{other}` (liblcm 1.3.1 knows udpm, mpudpm, memq, file, tcpq)"
-        ),
+        Some("tcpq") => "liblcm could not reach the tcpq server".to_owned(),
+        _ => "liblcm refused it".to_owned(),
     }
 }
 

@@ -415,19 +415,51 @@ fn subscriptions_outlive_their_lcm_safely() {
 
 #[test]
 fn bad_urls_give_clear_errors() {
-    for url in ["nosuch://x", "not a url", "udpm://300.1.1.1:7667"] {
+    for url in [
+        "nosuch://x",
+        "not a url",
+        "udpm://300.1.1.1:7667",
+        "udpm://239.255.76.67:7667?ttl=abc",
+        "udpm://239.255.76.67:7667?tll=0",
+    ] {
         match Lcm::new(Some(url)) {
-            Err(e @ Error::Create { .. }) => {
+            Err(e @ Error::InvalidUrl(_)) => {
                 let text = e.to_string();
                 assert!(text.contains(url), "{text}");
+                assert!(!text.contains('\n'), "one line: {text}");
             }
-            other => panic!("{url}: expected Error::Create, got {other:?}"),
+            other => panic!("{url}: expected Error::InvalidUrl, got {other:?}"),
         }
     }
     assert!(matches!(
         Lcm::new(Some("memq://\0")),
         Err(Error::Nul { what: "URL", .. })
     ));
+}
+
+/// liblcm 1.3.1 aborts the process in `lcm_handle` on a tcpq URL whose server does not answer
+/// (glibc: "bit out of range 0 - FD_SETSIZE on fd_set"): such a URL never reaches it.
+#[test]
+fn a_tcpq_url_without_a_server_is_an_error_not_an_abort() {
+    let free = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let port = free.local_addr().expect("addr").port();
+    drop(free);
+    for url in [
+        format!("tcpq://127.0.0.1:{port}"),
+        "tcpq://localhost:1".to_owned(),
+    ] {
+        match Lcm::new(Some(&url)) {
+            Err(Error::InvalidUrl(e)) => {
+                assert!(e.reason.starts_with("no tcpq server answers"), "{e}")
+            }
+            Ok(lcm) => {
+                // What main did: the instance was created, and the first dispatch aborted.
+                let _ = lcm.handle_timeout(Duration::from_millis(10));
+                panic!("{url}: accepted");
+            }
+            Err(other) => panic!("{url}: expected Error::InvalidUrl, got {other:?}"),
+        }
+    }
 }
 
 #[test]
