@@ -10,19 +10,28 @@ pub struct CommonArgs {
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
 
-    /// Override one configuration value, e.g. `--set detector.threshold=0.12`; repeatable.
-    /// The value is read as TOML (number, boolean, string, array); a bare word is a string.
+    /// Override one configuration value, `SECTION.KEY=VALUE` as the keys of the configuration
+    /// file (see its comments, and the examples below); repeatable. The value is read as TOML
+    /// (number, boolean, string, array); a bare word is a string.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
 
     /// LCM URL, e.g. `udpm://239.255.76.67:7667?ttl=0`. Default: `$LCM_DEFAULT_URL`, else the
-    /// `lcm_url` of the configuration, else LCM's default.
-    #[arg(long, value_name = "URL")]
+    /// `lcm_url` of the configuration, else LCM's default. Checked before use: an unknown
+    /// provider or option, or a value LCM cannot read, is an error.
+    #[arg(long, value_name = "URL", value_parser = parse_lcm_url)]
     pub lcm_url: Option<String>,
 
     /// More log output (-v debug, -vv trace). `RUST_LOG` overrides.
     #[arg(short, long, action = clap::ArgAction::Count)]
     pub verbose: u8,
+}
+
+/// clap's value parser of `--lcm-url`: the URL, if [`lcm::url::check`] accepts it.
+pub fn parse_lcm_url(s: &str) -> Result<String, String> {
+    lcm::url::check(s)
+        .map(|_| s.to_owned())
+        .map_err(|e| e.reason)
 }
 
 impl CommonArgs {

@@ -4,6 +4,8 @@
 //! in the file or in an override, is an error that names it.
 
 use anyhow::{Context, Result, bail};
+
+use crate::exit::UsageContext;
 use serde::de::DeserializeOwned;
 use std::path::{Path, PathBuf};
 
@@ -26,8 +28,12 @@ pub fn search_dirs() -> Vec<PathBuf> {
     dirs
 }
 
-/// The first existing `name` in [`search_dirs`].
+/// The first existing `name` in [`search_dirs`]. Not found is a usage error (exit status 2).
 pub fn default_path(name: &str) -> Result<PathBuf> {
+    find_default(name).usage()
+}
+
+fn find_default(name: &str) -> Result<PathBuf> {
     let dirs = search_dirs();
     for d in &dirs {
         let p = d.join(name);
@@ -44,15 +50,22 @@ pub fn default_path(name: &str) -> Result<PathBuf> {
     )
 }
 
-/// Reads `path`, applies the overrides and deserializes.
+/// Reads `path`, applies the overrides and deserializes. Every error is a usage error (exit
+/// status 2).
 pub fn load<T: DeserializeOwned>(path: &Path, overrides: &[String]) -> Result<T> {
     let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read configuration file {}", path.display()))?;
+        .with_context(|| format!("cannot read configuration file {}", path.display()))
+        .usage()?;
     load_str(&text, &path.display().to_string(), overrides)
 }
 
-/// Parses TOML text (named `source` in errors), applies the overrides and deserializes.
+/// Parses TOML text (named `source` in errors), applies the overrides and deserializes. Every
+/// error is a usage error (exit status 2).
 pub fn load_str<T: DeserializeOwned>(text: &str, source: &str, overrides: &[String]) -> Result<T> {
+    parse_str(text, source, overrides).usage()
+}
+
+fn parse_str<T: DeserializeOwned>(text: &str, source: &str, overrides: &[String]) -> Result<T> {
     let mut table: toml::Table =
         toml::from_str(text).with_context(|| format!("{source}: not valid TOML"))?;
     for o in overrides {
@@ -77,7 +90,7 @@ pub fn load_str<T: DeserializeOwned>(text: &str, source: &str, overrides: &[Stri
 /// `deny_unknown_fields` then rejects a key that does not exist.
 pub fn apply_override(table: &mut toml::Table, spec: &str) -> Result<()> {
     let Some((key, raw)) = spec.split_once('=') else {
-        bail!("expected KEY=VALUE, e.g. detector.threshold=0.12");
+        bail!("expected SECTION.KEY=VALUE, a key of the configuration file");
     };
     let key = key.trim();
     if key.is_empty() || key.split('.').any(|p| p.trim().is_empty()) {
