@@ -102,6 +102,8 @@ fn rotates_by_time() {
             "logger.rotate_interval_s=0.5",
             "--set",
             "logger.rotate_size_mib=0",
+            "--set",
+            "logger.max_total_gib=0",
             file.to_str().unwrap(),
         ],
     );
@@ -130,7 +132,7 @@ fn signal_leaves_a_valid_file(sig: &str) {
     let url = lcm::udpm::test_url();
     let dir = tempdir();
     let file = file_in(&dir, "sig.lcmlog");
-    let hb = Collector::start(&url, "HEARTBEAT_LOGGER");
+    let hb = Collector::start(&url, "HEARTBEAT_LOGGER_.*");
     let logger = start_lhd_logger(
         &url,
         &[
@@ -278,10 +280,12 @@ fn unwritable_folder_is_a_clear_error() {
         "lhd-logger",
     )
     .wait(Duration::from_secs(10));
-    assert!(!out.status.success());
+    // Found at start, before anything is received: a usage error (exit status 2).
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
     let err = stderr(&out);
+    let folder = ro.path.display().to_string();
     assert!(
-        err.contains("cannot open log") && err.contains("x.lcmlog"),
+        err.contains("cannot write into the folder") && err.contains(&folder),
         "{err}"
     );
     assert!(
@@ -302,8 +306,12 @@ fn unwritable_folder_is_a_clear_error() {
         "lhd-logger",
     )
     .wait(Duration::from_secs(10));
-    assert!(!out.status.success());
-    assert!(stderr(&out).contains("cannot open log"), "{}", stderr(&out));
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("cannot write into the folder"),
+        "{}",
+        stderr(&out)
+    );
 }
 
 #[test]
@@ -361,7 +369,7 @@ fn sequence_gaps_are_reported_per_channel_in_the_summary_and_heartbeat() {
     let url = lcm::udpm::test_url();
     let dir = tempdir();
     let file = file_in(&dir, "gaps.lcmlog");
-    let hb = Collector::start(&url, "HEARTBEAT_LOGGER");
+    let hb = Collector::start(&url, "HEARTBEAT_LOGGER_.*");
     let logger = start_lhd_logger(
         &url,
         &[
@@ -477,4 +485,160 @@ fn short_soak_every_cloud_and_angle_on_file() {
             .filter(|e| e.channel == "LIDAR_POINTS")
             .all(|e| e.data.len() == cloud.len())
     );
+}
+
+/// The logger rotates by default and deletes the oldest files of its run to stay under
+/// `max_total_gib`; what is left is the newest events, intact and in order.
+#[test]
+fn keeps_at_most_the_configured_total_deleting_the_oldest_files() {
+    let url = lcm::udpm::test_url();
+    let dir = tempdir();
+    let file = file_in(&dir, "capped.lcmlog");
+    let rotate: u64 = 100 * 1024;
+    let cap: u64 = 300 * 1024;
+    let logger = start_lhd_logger(
+        &url,
+        &[
+            "--channels",
+            "LGT_.*",
+            "--json-summary",
+            "--set",
+            &format!(
+                "logger.rotate_size_mib={}",
+                rotate as f64 / (1 << 20) as f64
+            ),
+            "--set",
+            &format!("logger.max_total_gib={}", cap as f64 / (1u64 << 30) as f64),
+            file.to_str().unwrap(),
+        ],
+    );
+    let sent = test_messages(30, 20_000);
+    publish_all(&url, &sent, Duration::from_millis(5));
+    std::thread::sleep(Duration::from_millis(300));
+    let out = logger.interrupt(Duration::from_secs(10));
+    assert_success(&out, "lhd-logger");
+    let summary: serde_json::Value = serde_json::from_str(stdout(&out).trim()).unwrap();
+    let names = |key: &str| -> Vec<PathBuf> {
+        summary[key]
+            .as_array()
+            .unwrap_or_else(|| panic!("{key} in {summary}"))
+            .iter()
+            .map(|v| PathBuf::from(v.as_str().unwrap()))
+            .collect()
+    };
+    let (files, deleted) = (names("files"), names("deleted"));
+    // 6 files of 5 events (100 180 bytes each); room for 2 finished ones beside a full current
+    // one: the first 3 are deleted.
+    assert_eq!(files.len(), 6, "{summary}");
+    assert_eq!(deleted, files[..3].to_vec(), "{summary}");
+    for f in &deleted {
+        assert!(!f.exists(), "{} still on disk", f.display());
+    }
+    let kept = &files[3..];
+    let on_disk: u64 = kept
+        .iter()
+        .map(|f| std::fs::metadata(f).unwrap().len())
+        .sum();
+    assert!(on_disk <= cap, "{on_disk} bytes kept, cap {cap}");
+    assert_eq!(read_files(kept), sent[15..].to_vec());
+    assert!(
+        stderr(&out).contains("(deleted: logger.max_total_gib)"),
+        "{}",
+        stderr(&out)
+    );
+}
+
+/// A publisher of angles with sequence numbers from `first`, `n` messages at 50 Hz.
+fn publish_angles(url: &str, first: i64, n: i64) {
+    let lcm = Lcm::new(Some(url)).unwrap();
+    for s in first..first + n {
+        lcm.publish("LHD_ANGLES", &inclination(s)).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn summary_of(out: &std::process::Output) -> serde_json::Value {
+    serde_json::from_str(stdout(out).trim())
+        .unwrap_or_else(|e| panic!("{e}: {}\n{}", stdout(out), stderr(out)))
+}
+
+/// Two loggers on one bus: each has its own heartbeat channel, and neither takes the other's
+/// heartbeats (or anything else) for losses.
+#[test]
+fn two_loggers_on_one_bus_report_no_loss_and_have_their_own_heartbeats() {
+    let url = lcm::udpm::test_url();
+    let dir = tempdir();
+    let hb = Collector::start(&url, "HEARTBEAT_LOGGER.*");
+    let args = |name: &str| {
+        vec![
+            "--json-summary".to_owned(),
+            "--set".to_owned(),
+            "logger.heartbeat_period_s=0.1".to_owned(),
+            file_in(&dir, name).display().to_string(),
+        ]
+    };
+    let a_args = args("a.lcmlog");
+    let b_args = args("b.lcmlog");
+    let a = start_lhd_logger(&url, &a_args.iter().map(String::as_str).collect::<Vec<_>>());
+    let b = start_lhd_logger(&url, &b_args.iter().map(String::as_str).collect::<Vec<_>>());
+    publish_angles(&url, 0, 100); // 2 s: about 20 heartbeats of each logger
+    let (out_a, out_b) = (
+        a.interrupt(Duration::from_secs(10)),
+        b.interrupt(Duration::from_secs(10)),
+    );
+    let channels: std::collections::BTreeSet<String> =
+        hb.finish().into_iter().map(|g| g.channel).collect();
+    assert_eq!(
+        channels.len(),
+        2,
+        "one heartbeat channel per logger: {channels:?}"
+    );
+    assert!(
+        channels.iter().all(|c| c.starts_with("HEARTBEAT_LOGGER_")),
+        "{channels:?}"
+    );
+    for out in [&out_a, &out_b] {
+        assert_success(out, "lhd-logger");
+        let s = summary_of(out);
+        assert_eq!(s["lost"], 0, "{}", stderr(out));
+        assert_eq!(s["channels"]["LHD_ANGLES"]["received"], 100, "{s}");
+        assert!(!stderr(out).contains("WARN"), "{}", stderr(out));
+    }
+}
+
+/// Recording a replay beside the live publisher: the replay's sequence is a second stream of the
+/// channel, not hundreds of lost messages.
+#[test]
+fn a_replay_beside_the_live_system_is_not_counted_as_losses() {
+    let url = lcm::udpm::test_url();
+    let dir = tempdir();
+    let old = file_in(&dir, "old.lcmlog");
+    let events: Vec<(i64, String, Vec<u8>)> = (0..100)
+        .map(|s| {
+            (
+                1_000_000 + s * 20_000,
+                "LHD_ANGLES".to_owned(),
+                inclination(s),
+            )
+        })
+        .collect();
+    write_log(&old, &events);
+    let rec = file_in(&dir, "rec.lcmlog");
+    let logger = start_lhd_logger(&url, &["--json-summary", rec.to_str().unwrap()]);
+    let replay = Proc::spawn(
+        Command::new(lhd_system_tests::bin("lhd-replay"))
+            .args(["play", "--no-progress", "--lcm-url", &url])
+            .arg(&old),
+        "lhd-replay",
+    );
+    publish_angles(&url, 5000, 100);
+    assert_success(&replay.wait(Duration::from_secs(20)), "lhd-replay");
+    let out = logger.interrupt(Duration::from_secs(10));
+    assert_success(&out, "lhd-logger");
+    let s = summary_of(&out);
+    let angles = &s["channels"]["LHD_ANGLES"];
+    assert_eq!(angles["received"], 200, "{s}");
+    assert_eq!(angles["lost"], 0, "{}", stderr(&out));
+    assert_eq!(angles["streams"], 2, "{s}");
+    assert_eq!(s["lost"], 0, "{}", stderr(&out));
 }

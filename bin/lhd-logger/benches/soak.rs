@@ -51,6 +51,7 @@ fn main() {
             "LIDAR_POINTS|LHD_ANGLES|TUNNEL_COLLISION|TRUCK_COLLISION",
         ])
         .args(["--set", "logger.rotate_size_mib=0"])
+        .args(["--set", "logger.max_total_gib=0"])
         .arg(&file)
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())

@@ -5,8 +5,11 @@
 //! unless `--overwrite`; buffered events reach the OS every `flush_interval_s` and on
 //! SIGINT/SIGTERM, so a stopped logger leaves a valid file. Sequence numbers of our message types
 //! reveal lost messages per channel: counted, warned about, reported in the heartbeat and at the
-//! end. A full disk or unwritable file stops the logger with a clear error; what was written
-//! stays valid (the file is cut back to its last complete event).
+//! end, per publisher (`seq.rs`: two loggers, or a replay beside the live system, are separate
+//! streams). Each instance has its own heartbeat channel, `HEARTBEAT_LOGGER_<INSTANCE>`. By
+//! default the files of a run rotate at `rotate_size_mib` and the oldest are deleted to keep the
+//! run under `max_total_gib`. A full disk or unwritable file stops the logger with a clear error;
+//! what was written stays valid (the file is cut back to its last complete event).
 //!
 //! Threads: the main thread receives (LCM handler: count, check sequence, queue); a writer
 //! thread writes, flushes and rotates, so a slow disk does not stall reception.
@@ -16,7 +19,7 @@ mod seq;
 mod writer;
 
 use std::cell::RefCell;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::rc::Rc;
 use std::sync::Arc;
@@ -26,6 +29,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use lhd_app::cli::CommonArgs;
+use lhd_app::exit::{Exit, UsageContext, usage};
 use lhd_app::heartbeat::{Health, Heartbeat};
 use lhd_app::rate::RateMeter;
 use lhd_app::shutdown::Shutdown;
@@ -35,8 +39,17 @@ use crate::naming::{Names, Naming};
 use crate::seq::{SeqEvent, Tracker};
 use crate::writer::{Msg, WriterConfig, WriterShared};
 
+const EXAMPLES: &str = "\
+Examples:
+  lhd-logger run.lcmlog                                        # every channel into run.lcmlog, until Ctrl-C
+  lhd-logger run.lcmlog --overwrite --duration 2               # replace run.lcmlog; stop after 2 s
+  lhd-logger --channels 'LIDAR_POINTS|LHD_ANGLES' --duration 2 # automatically named files in logs/
+  lhd-logger big.lcmlog --duration 2 --set logger.rotate_size_mib=256 --set logger.max_total_gib=2
+
+Exit status: 0 done, 1 failure while working, 2 usage or configuration error.";
+
 #[derive(Debug, Parser)]
-#[command(version, about = "Record LCM traffic into LCM log files")]
+#[command(version, about = "Record LCM traffic into LCM log files", after_help = EXAMPLES)]
 struct Cli {
     /// The log file (rotation continues with FILE.01, FILE.02, ...). Default: automatically
     /// named files in `logger.output_dir` (see `logger.naming`).
@@ -66,7 +79,9 @@ struct LoggerConfig {
     output_dir: PathBuf,
     prefix: String,
     naming: Naming,
+    instance: String,
     rotate_size_mib: f64,
+    max_total_gib: f64,
     rotate_interval_s: f64,
     flush_interval_s: f64,
     fsync: bool,
@@ -74,6 +89,7 @@ struct LoggerConfig {
     queue_capacity: usize,
     heartbeat_period_s: f64,
     max_gap_warnings: u64,
+    seq_gap_limit: u64,
 }
 
 #[derive(Debug, Deserialize)]
@@ -88,13 +104,7 @@ struct FileConfig {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     lhd_app::init_tracing(cli.common.verbose);
-    match run(cli) {
-        Ok(code) => code,
-        Err(e) => {
-            eprintln!("lhd-logger: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    lhd_app::exit::report("lhd-logger", run(cli))
 }
 
 /// Consecutive failures of LCM's dispatch before the logger gives up (a single one is usually a
@@ -103,9 +113,55 @@ const MAX_HANDLE_ERRORS: u32 = 20;
 
 fn check_non_negative(name: &str, v: f64) -> Result<()> {
     if !(v.is_finite() && v >= 0.0) {
-        bail!("logger.{name} must be a non-negative number, got {v}");
+        return Err(usage(format!(
+            "logger.{name} must be a non-negative number, got {v}"
+        )));
     }
     Ok(())
+}
+
+/// Checks the configuration values serde cannot.
+fn validate(cfg: &LoggerConfig) -> Result<()> {
+    for (name, v) in [
+        ("rotate_size_mib", cfg.rotate_size_mib),
+        ("max_total_gib", cfg.max_total_gib),
+        ("rotate_interval_s", cfg.rotate_interval_s),
+        ("flush_interval_s", cfg.flush_interval_s),
+        ("max_backlog_mib", cfg.max_backlog_mib),
+        ("heartbeat_period_s", cfg.heartbeat_period_s),
+    ] {
+        check_non_negative(name, v)?;
+    }
+    if cfg.queue_capacity == 0 {
+        return Err(usage("logger.queue_capacity must be at least 1"));
+    }
+    if cfg.max_total_gib > 0.0 {
+        if cfg.rotate_size_mib <= 0.0 {
+            return Err(usage(
+                "logger.max_total_gib needs rotation by size: set logger.rotate_size_mib > 0 \
+                 (or logger.max_total_gib = 0 to keep every file)",
+            ));
+        }
+        if cfg.max_total_gib * 1024.0 < 2.0 * cfg.rotate_size_mib {
+            return Err(usage(format!(
+                "logger.max_total_gib = {} holds less than two files of logger.rotate_size_mib = {}",
+                cfg.max_total_gib, cfg.rotate_size_mib
+            )));
+        }
+    }
+    // Validate the regex the way LCM will use it (anchored).
+    regex::Regex::new(&format!("^(?:{})$", cfg.channels))
+        .with_context(|| format!("channels {:?} is not a regular expression", cfg.channels))
+        .usage()?;
+    Ok(())
+}
+
+/// The folder a log file goes into (`.` for a bare file name).
+fn folder_of(file: &Path) -> &Path {
+    match file.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    }
 }
 
 /// The URL to listen on, with a large receive buffer asked for when a udpm URL has none.
@@ -124,30 +180,20 @@ fn listen_url(url: Option<String>) -> Option<String> {
     }
 }
 
-fn run(cli: Cli) -> Result<ExitCode> {
+fn run(cli: Cli) -> Result<Exit> {
     let (cfg, _): (FileConfig, _) = cli.common.load_config("logger.toml")?;
     let mut cfg = cfg.logger;
     if let Some(c) = &cli.channels {
         cfg.channels = c.clone();
     }
-    for (name, v) in [
-        ("rotate_size_mib", cfg.rotate_size_mib),
-        ("rotate_interval_s", cfg.rotate_interval_s),
-        ("flush_interval_s", cfg.flush_interval_s),
-        ("max_backlog_mib", cfg.max_backlog_mib),
-        ("heartbeat_period_s", cfg.heartbeat_period_s),
-    ] {
-        check_non_negative(name, v)?;
+    validate(&cfg)?;
+    if let Some(d) = cli.duration
+        && !(d.is_finite() && d >= 0.0)
+    {
+        return Err(usage(format!(
+            "--duration must be a non-negative number of seconds, got {d}"
+        )));
     }
-    if cfg.queue_capacity == 0 {
-        bail!("logger.queue_capacity must be at least 1");
-    }
-    if let Some(d) = cli.duration {
-        check_non_negative("duration (--duration)", d)?;
-    }
-    // Validate the regex the way LCM will use it (anchored).
-    regex::Regex::new(&format!("^(?:{})$", cfg.channels))
-        .with_context(|| format!("channels {:?} is not a regular expression", cfg.channels))?;
 
     // A file-size limit (ulimit -f) must give a write error, not kill us mid-event.
     let xfsz = Arc::new(AtomicBool::new(false));
@@ -156,11 +202,12 @@ fn run(cli: Cli) -> Result<ExitCode> {
     let shutdown = Shutdown::install()?;
 
     let names = match &cli.file {
-        Some(f) => Names::explicit(f, cli.overwrite),
+        Some(f) => {
+            lhd_app::output::writable_dir(folder_of(f))?;
+            Names::explicit(f, cli.overwrite)
+        }
         None => {
-            std::fs::create_dir_all(&cfg.output_dir).with_context(|| {
-                format!("cannot create the log folder {}", cfg.output_dir.display())
-            })?;
+            lhd_app::output::writable_dir(&cfg.output_dir)?;
             Names::automatic(&cfg.output_dir, &cfg.prefix, cfg.naming, cli.overwrite)
         }
     };
@@ -176,8 +223,10 @@ fn run(cli: Cli) -> Result<ExitCode> {
         rotate_interval: Duration::from_secs_f64(cfg.rotate_interval_s),
         flush_interval: Duration::from_secs_f64(cfg.flush_interval_s),
         fsync: cfg.fsync,
+        max_total: (cfg.max_total_gib * 1024.0 * 1024.0 * 1024.0) as u64,
     };
-    let writer = writer::Writer::start(names, wcfg, shared.clone())?;
+    // A file that cannot be created (it exists, the folder is missing) is the user's to fix.
+    let writer = writer::Writer::start(names, wcfg, shared.clone()).usage()?;
     tracing::info!(
         "recording channels {:?} from {} into {}",
         cfg.channels,
@@ -190,7 +239,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
         .context("cannot start the writer thread")?;
 
     // Reception: count, check sequence numbers, queue for the writer.
-    let tracker = Rc::new(RefCell::new(Tracker::default()));
+    let tracker = Rc::new(RefCell::new(Tracker::new(cfg.seq_gap_limit)));
     let rate = Rc::new(RefCell::new(RateMeter::new(Duration::from_secs(2))));
     let backlog_limit = (cfg.max_backlog_mib * 1024.0 * 1024.0) as u64;
     let dropped = Rc::new(RefCell::new(0u64));
@@ -217,9 +266,16 @@ fn run(cli: Cli) -> Result<ExitCode> {
                             "{}: {missing} messages lost (seq {after} then {next})",
                             m.channel
                         ),
-                        SeqEvent::Reset { after, next } => tracing::warn!(
-                            "{}: sequence went back from {after} to {next} (publisher restarted?)",
-                            m.channel
+                        SeqEvent::NewStream {
+                            first,
+                            publisher,
+                            streams,
+                        } => tracing::warn!(
+                            "{}: another sequence starts at {first}{} ({streams} streams on this \
+                             channel: a second publisher, or one that restarted); gaps are \
+                             counted per stream",
+                            m.channel,
+                            publisher.map(|p| format!(" from {p}")).unwrap_or_default()
                         ),
                     }
                     if *n == max_warn {
@@ -254,8 +310,21 @@ fn run(cli: Cli) -> Result<ExitCode> {
     sub.set_queue_capacity(cfg.queue_capacity)
         .context("cannot set the subscription's queue capacity")?;
 
-    let mut hb = (cfg.heartbeat_period_s > 0.0)
-        .then(|| Heartbeat::new("logger", Duration::from_secs_f64(cfg.heartbeat_period_s)));
+    let instance = if cfg.instance.is_empty() {
+        std::process::id().to_string()
+    } else {
+        cfg.instance.clone()
+    };
+    let mut hb = (cfg.heartbeat_period_s > 0.0).then(|| {
+        Heartbeat::for_instance(
+            "logger",
+            &instance,
+            Duration::from_secs_f64(cfg.heartbeat_period_s),
+        )
+    });
+    if let Some(hb) = &hb {
+        tracing::info!("heartbeat on {}", hb.channel());
+    }
     let started = Instant::now();
     let deadline = cli.duration.map(|d| started + Duration::from_secs_f64(d));
     let mut lost_at_last_hb = 0u64;
@@ -340,15 +409,19 @@ fn run(cli: Cli) -> Result<ExitCode> {
             written.per_channel.get(ch).copied().unwrap_or(0),
             c.lost,
             c.gaps,
-            if c.resets > 0 {
-                format!(", {} sequence resets", c.resets)
+            if c.streams > 1 {
+                format!(", {} sequence streams (publishers, or restarts)", c.streams)
             } else {
                 String::new()
             }
         );
     }
     for f in &written.files {
-        eprintln!("  file {}", f.display());
+        if written.deleted.contains(f) {
+            eprintln!("  file {} (deleted: logger.max_total_gib)", f.display());
+        } else {
+            eprintln!("  file {}", f.display());
+        }
     }
     if cli.json_summary {
         let summary = serde_json::json!({
@@ -357,6 +430,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             "lost": t.lost(),
             "dropped": dropped,
             "files": written.files,
+            "deleted": written.deleted,
             "channels": t.channels,
             "written_per_channel": written.per_channel,
             "error": written.error,
@@ -369,5 +443,5 @@ fn run(cli: Cli) -> Result<ExitCode> {
     if let Some(e) = lcm_error {
         return Err(e).context("receiving failed");
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(Exit::Ok)
 }

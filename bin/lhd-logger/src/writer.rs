@@ -47,6 +47,9 @@ pub struct WriterConfig {
     pub flush_interval: Duration,
     /// fsync at each flush.
     pub fsync: bool,
+    /// Keep at most this many bytes of this run's files on disk (0: no limit): at each rotation
+    /// the oldest files are deleted until the others and a full current file fit.
+    pub max_total: u64,
 }
 
 /// What the writer did, returned when it ends.
@@ -56,8 +59,10 @@ pub struct Written {
     pub events: u64,
     /// Events per channel.
     pub per_channel: BTreeMap<String, u64>,
-    /// Files, in order.
+    /// Files, in order (those deleted to keep under the total too).
     pub files: Vec<PathBuf>,
+    /// Files deleted to keep under `max_total`, oldest first.
+    pub deleted: Vec<PathBuf>,
     /// Why it stopped early, if it did.
     pub error: Option<String>,
 }
@@ -75,6 +80,8 @@ pub struct Writer {
     pending: std::collections::VecDeque<String>,
     /// Events of the current file handed to the OS.
     committed: u64,
+    /// Finished files still on disk and their sizes, oldest first.
+    closed: std::collections::VecDeque<(PathBuf, u64)>,
     out: Written,
 }
 
@@ -98,6 +105,7 @@ impl Writer {
             last_flush: now,
             pending: Default::default(),
             committed: 0,
+            closed: Default::default(),
         })
     }
 
@@ -137,13 +145,40 @@ impl Writer {
         r.with_context(|| format!("cannot write {}", self.path.display()))?;
         let (path, log) = self.names.open_next(utime, false)?;
         tracing::info!("rotating: {} -> {}", self.path.display(), path.display());
+        self.closed.push_back((self.path.clone(), self.log.len()));
         self.log = log; // the old writer is flushed already; dropping it closes the file
         self.path = path.clone();
+        self.keep_under_total();
         self.out.files.push(path);
         self.shared.files.fetch_add(1, Ordering::Relaxed);
         self.started = Instant::now();
         self.committed = 0;
         Ok(())
+    }
+
+    /// Deletes the oldest finished files until they and a current file of the rotation size fit
+    /// in `max_total`.
+    fn keep_under_total(&mut self) {
+        if self.cfg.max_total == 0 {
+            return;
+        }
+        let room = self.cfg.max_total.saturating_sub(self.cfg.rotate_size);
+        while self.closed.iter().map(|(_, n)| n).sum::<u64>() > room {
+            let Some((old, bytes)) = self.closed.pop_front() else {
+                break;
+            };
+            match std::fs::remove_file(&old) {
+                Ok(()) => {
+                    tracing::info!(
+                        "deleted {} ({bytes} bytes): this run keeps at most {} bytes (logger.max_total_gib)",
+                        old.display(),
+                        self.cfg.max_total
+                    );
+                    self.out.deleted.push(old);
+                }
+                Err(e) => tracing::warn!("cannot delete {}: {e}", old.display()),
+            }
+        }
     }
 
     fn write(&mut self, m: &Msg) -> Result<()> {

@@ -58,6 +58,25 @@ impl Heartbeat {
         }
     }
 
+    /// A heartbeat for one of several instances of `program` on a bus: on
+    /// `HEARTBEAT_<PROGRAM>_<INSTANCE>` (the instance upper-cased, anything but letters and digits
+    /// replaced by `_`), so that two instances never share a channel.
+    pub fn for_instance(program: &str, instance: &str, period: Duration) -> Self {
+        let mut hb = Heartbeat::new(program, period);
+        let suffix: String = instance
+            .chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() {
+                    c.to_ascii_uppercase()
+                } else {
+                    '_'
+                }
+            })
+            .collect();
+        hb.channel = format!("{}_{suffix}", hb.channel);
+        hb
+    }
+
     /// The channel it publishes on.
     pub fn channel(&self) -> &str {
         &self.channel
@@ -163,6 +182,14 @@ mod tests {
         assert_eq!(m.counter_values, vec![3, 3]);
         assert_eq!(roundtrip(&m), m);
         assert_eq!(hb.message(Health::Ok, "", 0.0, 43).seq, 2);
+    }
+
+    #[test]
+    fn instances_have_their_own_channels() {
+        let a = Heartbeat::for_instance("logger", "4242", Duration::from_secs(1));
+        let b = Heartbeat::for_instance("logger", "front lidar", Duration::from_secs(1));
+        assert_eq!(a.channel(), "HEARTBEAT_LOGGER_4242");
+        assert_eq!(b.channel(), "HEARTBEAT_LOGGER_FRONT_LIDAR");
     }
 
     #[test]

@@ -304,18 +304,20 @@ pub fn lhd_logger_cmd(url: &str, args: &[&str]) -> Command {
 }
 
 /// Starts `cmd` (an `lhd-logger`, possibly wrapped) and returns once it is subscribed (its first
-/// heartbeat arrived).
+/// heartbeat, on `HEARTBEAT_LOGGER_<PID>`, arrived).
 pub fn start_ready(url: &str, cmd: &mut Command) -> Proc {
-    let hb = Collector::start(url, "HEARTBEAT_LOGGER");
     let mut p = Proc::spawn(cmd, "lhd-logger");
+    let hb = Collector::start(url, "HEARTBEAT_LOGGER_[0-9]+");
     let start = Instant::now();
-    while hb.count() == 0 {
+    // A wrapper (e.g. a shell setting a limit) execs the logger, so the pid is the logger's.
+    let mine = format!("HEARTBEAT_LOGGER_{}", p.pid());
+    while !hb.snapshot().iter().any(|g| g.channel == mine) {
         if !p.running() {
             panic!("lhd-logger exited early: {}", p.stderr_so_far());
         }
         assert!(
             start.elapsed() < Duration::from_secs(20),
-            "lhd-logger sent no heartbeat"
+            "lhd-logger sent no heartbeat on {mine}"
         );
         std::thread::sleep(Duration::from_millis(10));
     }
