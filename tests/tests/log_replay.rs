@@ -241,7 +241,10 @@ fn damaged_log_plays_every_intact_event_reports_the_damage_and_repairs() {
     let err = stderr(&out);
     assert!(err.contains("skipped 777 bytes"), "{err}");
     assert!(err.contains("cut off"), "{err}");
-    assert!(err.contains("3 regions"), "{err}");
+    assert!(
+        err.contains("10 events read, 1343 bytes skipped in 3 damaged regions"),
+        "{err}"
+    );
 
     // info reports the damage.
     let out = replay(&["info", "--json", log.to_str().unwrap()]);
@@ -551,4 +554,101 @@ fn space_pauses_and_resumes_on_a_terminal() {
         "{:.3} s apart",
         t(2) - t(1)
     );
+}
+
+/// The commands of `lhd-replay` that read a log, each with `LOG` standing for the log and `DIR`
+/// for a fresh folder.
+const LOG_READERS: &[&[&str]] = &[
+    &["info", "LOG"],
+    &["info", "--json", "LOG"],
+    &["play", "--fast", "LOG"],
+    &["export", "LOG", "--out", "DIR/export"],
+    &["repair", "LOG", "DIR/clean.lcmlog"],
+];
+
+fn run_reader(cmd: &[&str], url: &str, log: &Path, dir: &Path) -> Output {
+    let args: Vec<String> = cmd
+        .iter()
+        .map(|a| {
+            a.replace("LOG", log.to_str().unwrap())
+                .replace("DIR", dir.to_str().unwrap())
+        })
+        .collect();
+    let mut c = Command::new(lhd_system_tests::bin("lhd-replay"));
+    c.args(&args).env("LCM_DEFAULT_URL", url);
+    Proc::spawn(&mut c, "lhd-replay").wait(Duration::from_secs(30))
+}
+
+/// Every command that reads a log reports the damage with the same lines, and a log without one
+/// valid event (empty, random bytes, cut off inside its only event) is an error (exit status 1)
+/// that says so; a missing log is a usage error (2).
+#[test]
+fn damaged_and_empty_logs_are_reported_the_same_way_by_every_command() {
+    let url = lcm::udpm::test_url();
+    let dir = tempdir();
+    let damaged = file_in(&dir, "damaged.lcmlog");
+    damaged_log(&damaged, 12);
+    let want_lines = [
+        format!(
+            "{}: skipped 777 bytes at offset 1332: no sync word where an event should start",
+            damaged.display()
+        ),
+        format!(
+            "{}: 10 events read, 1343 bytes skipped in 3 damaged regions",
+            damaged.display()
+        ),
+    ];
+    let random = file_in(&dir, "random.lcmlog");
+    let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+    let bytes: Vec<u8> = (0..50_000)
+        .map(|_| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x as u8
+        })
+        .collect();
+    std::fs::write(&random, bytes).unwrap();
+    let empty = file_in(&dir, "empty.lcmlog");
+    std::fs::write(&empty, b"").unwrap();
+    let cut = file_in(&dir, "cut.lcmlog");
+    write_log(&cut, &[(1, "RPL_A".to_owned(), vec![7u8; 1000])]);
+    let len = std::fs::metadata(&cut).unwrap().len();
+    let f = std::fs::OpenOptions::new().write(true).open(&cut).unwrap();
+    f.set_len(len - 10).unwrap();
+
+    for cmd in LOG_READERS {
+        let work = tempfile::tempdir_in(dir.path()).unwrap();
+        let out = run_reader(cmd, &url, &damaged, work.path());
+        assert_success(&out, &format!("{cmd:?} on a damaged log"));
+        let err = stderr(&out);
+        for want in &want_lines {
+            assert!(
+                err.lines().any(|l| l == want),
+                "{cmd:?}: no line {want:?} in\n{err}"
+            );
+        }
+        for (log, why) in [
+            (&random, "random bytes"),
+            (&empty, "the file is empty"),
+            (&cut, "cut off"),
+        ] {
+            let work = tempfile::tempdir_in(dir.path()).unwrap();
+            let out = run_reader(cmd, &url, log, work.path());
+            let err = stderr(&out);
+            assert_eq!(out.status.code(), Some(1), "{cmd:?} on {why}: {err}");
+            let want = format!("lhd-replay: error: {}: no valid event", log.display());
+            assert!(err.contains(&want), "{cmd:?} on {why}: {err}");
+            assert!(
+                !work.path().join("clean.lcmlog").exists(),
+                "{cmd:?}: no empty copy left behind"
+            );
+        }
+        let work = tempfile::tempdir_in(dir.path()).unwrap();
+        let missing = dir.path().join("missing.lcmlog");
+        let out = run_reader(cmd, &url, &missing, work.path());
+        assert_eq!(out.status.code(), Some(2), "{cmd:?}: {}", stderr(&out));
+        let err = stderr(&out);
+        assert_eq!(err.matches("missing.lcmlog").count(), 1, "said once: {err}");
+    }
 }

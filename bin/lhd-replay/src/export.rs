@@ -4,11 +4,12 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
-use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use lcm_codec::Message;
-use lcm_log::{Event, LogItem, LogReader};
+use lcm_log::Event;
+use lhd_app::exit::{Exit, UsageContext};
+use lhd_app::log_input::LogInput;
 use lhd_msgs::{CollisionStatus, Heartbeat, Inclination, PointCloud, SimTruth, TruckPose};
 
 use crate::types;
@@ -467,12 +468,12 @@ fn write_cloud(out: &mut impl Write, m: &PointCloud, format: CloudFormat) -> Res
     Ok(())
 }
 
-pub fn run(a: ExportArgs) -> Result<ExitCode> {
+pub fn run(a: ExportArgs) -> Result<Exit> {
     let re = regex::Regex::new(&format!("^(?:{})$", a.channels))
-        .with_context(|| format!("--channels {:?} is not a regular expression", a.channels))?;
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("cannot create {}", a.out.display()))?;
-    let mut reader = LogReader::open(&a.log)?;
+        .with_context(|| format!("--channels {:?} is not a regular expression", a.channels))
+        .usage()?;
+    let mut log = LogInput::open(&a.log)?;
+    lhd_app::output::writable_dir(&a.out)?;
     let mut ex = Exporter {
         dir: a.out.clone(),
         cloud_format: a.cloud_format,
@@ -483,11 +484,9 @@ pub fn run(a: ExportArgs) -> Result<ExitCode> {
         undecodable: BTreeMap::new(),
         unknown: BTreeMap::new(),
     };
-    while let Some(item) = reader.next_item()? {
-        match item {
-            LogItem::Event(e) if re.is_match(&e.channel) => ex.event(&e)?,
-            LogItem::Event(_) => {}
-            LogItem::Skipped(s) => eprintln!("{}", crate::report_skip(&a.log, &s)),
+    while let Some(e) = log.next_event()? {
+        if re.is_match(&e.channel) {
+            ex.event(&e)?;
         }
     }
     for t in ex.tables.values_mut() {
@@ -509,17 +508,8 @@ pub fn run(a: ExportArgs) -> Result<ExitCode> {
     for (ch, n) in &ex.undecodable {
         println!("{ch}: {n} undecodable messages skipped");
     }
-    if !reader.skipped().is_empty() {
-        println!(
-            "{} damaged regions ({} bytes) skipped",
-            reader.skipped().len(),
-            reader.skipped_bytes()
-        );
-    }
+    log.finish()?;
     println!("exported to {}", a.out.display());
-    Ok(if bad > 0 {
-        ExitCode::from(2)
-    } else {
-        ExitCode::SUCCESS
-    })
+    // Messages that could not be exported are a failure of the export (1), not a usage error.
+    Ok(Exit::failure_if(bad > 0))
 }

@@ -2,10 +2,11 @@
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-use std::process::ExitCode;
 
 use anyhow::Result;
-use lcm_log::{LogItem, LogReader};
+use lcm_log::LogItem;
+use lhd_app::exit::Exit;
+use lhd_app::log_input::LogInput;
 use serde::Serialize;
 
 use crate::types;
@@ -61,15 +62,15 @@ struct LogInfo {
     skipped_bytes: u64,
 }
 
-pub fn run(a: InfoArgs) -> Result<ExitCode> {
-    let mut reader = LogReader::open(&a.log)?;
+pub fn run(a: InfoArgs) -> Result<Exit> {
+    let mut log = LogInput::open(&a.log)?;
     let mut info = LogInfo {
         path: a.log.display().to_string(),
-        file_bytes: reader.total_len().unwrap_or(0),
+        file_bytes: log.stats().file_bytes,
         ..LogInfo::default()
     };
     let mut prev: Option<(i64, i64)> = None;
-    while let Some(item) = reader.next_item()? {
+    while let Some(item) = log.next_item()? {
         let e = match item {
             LogItem::Event(e) => e,
             LogItem::Skipped(s) => {
@@ -142,7 +143,8 @@ pub fn run(a: InfoArgs) -> Result<ExitCode> {
     } else {
         print_table(&info);
     }
-    Ok(ExitCode::SUCCESS)
+    log.finish()?;
+    Ok(Exit::Ok)
 }
 
 fn print_table(info: &LogInfo) {

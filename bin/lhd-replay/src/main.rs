@@ -8,7 +8,7 @@
 //! * `repair LOG OUT`: a clean copy with every intact event.
 //!
 //! A damaged log (cut off, garbage inside) yields every intact event; each command says what it
-//! skipped.
+//! skipped, the same way (`lhd_app::log_input`), and a log without one valid event is an error.
 
 mod export;
 mod info;
@@ -20,10 +20,29 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use lcm_log::{LogItem, LogReader, LogWriter};
+use lcm_log::LogWriter;
+use lhd_app::exit::{Exit, UsageContext};
+use lhd_app::log_input::LogInput;
+
+const EXAMPLES: &str = "\
+Examples:
+  lhd-replay info run.lcmlog
+  lhd-replay info run.lcmlog --json
+  lhd-replay play run.lcmlog --speed 4
+  lhd-replay play run.lcmlog --loop --channels 'LIDAR_POINTS|LHD_ANGLES'     # until Ctrl-C
+  lhd-replay play run.lcmlog --start 0.5 --end 1.5 --rename 'LIDAR_POINTS=REPLAY_POINTS'
+  lhd-replay play run.lcmlog --fast --set replay.wait_slice_ms=5
+  lhd-replay export run.lcmlog --out exported --cloud-format pcd --format jsonl
+  lhd-replay repair damaged.lcmlog clean.lcmlog --overwrite
+
+Exit status: 0 done, 1 failure while working, 2 usage or configuration error.";
 
 #[derive(Debug, Parser)]
-#[command(version, about = "Play, inspect, export and repair LCM log files")]
+#[command(
+    version,
+    about = "Play, inspect, export and repair LCM log files",
+    after_help = EXAMPLES
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -68,48 +87,41 @@ fn main() -> ExitCode {
         Command::Export(a) => export::run(a),
         Command::Repair(a) => repair(a),
     };
-    match r {
-        Ok(code) => code,
-        Err(e) => {
-            eprintln!("lhd-replay: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    lhd_app::exit::report("lhd-replay", r)
 }
 
-/// Prints one skipped region the way every command reports it.
-pub(crate) fn report_skip(path: &std::path::Path, s: &lcm_log::Skipped) -> String {
-    format!("{}: {s}", path.display())
-}
-
-fn repair(a: RepairArgs) -> Result<ExitCode> {
-    let mut reader = LogReader::open(&a.input)?;
-    let mut writer = LogWriter::create(&a.output, a.overwrite)?;
+fn repair(a: RepairArgs) -> Result<Exit> {
+    let mut log = LogInput::open(&a.input)?;
+    let mut writer = LogWriter::create(&a.output, a.overwrite).usage()?;
     let mut kept = 0u64;
-    while let Some(item) = reader.next_item()? {
-        match item {
-            LogItem::Event(mut e) => {
-                if a.renumber {
-                    e.event_number = kept as i64;
-                }
-                writer
-                    .write_event(&e)
-                    .with_context(|| format!("writing {}", a.output.display()))?;
-                kept += 1;
-            }
-            LogItem::Skipped(s) => eprintln!("{}", report_skip(&a.input, &s)),
+    while let Some(mut e) = log.next_event()? {
+        if a.renumber {
+            e.event_number = kept as i64;
         }
+        writer
+            .write_event(&e)
+            .with_context(|| format!("writing {}", a.output.display()))?;
+        kept += 1;
     }
     writer
         .sync()
         .with_context(|| format!("writing {}", a.output.display()))?;
+    drop(writer);
+    let stats = match log.finish() {
+        Ok(s) => s,
+        Err(e) => {
+            // Nothing to keep: leave no empty "clean copy" behind.
+            let _ = std::fs::remove_file(&a.output);
+            return Err(e);
+        }
+    };
     println!(
         "repaired {} -> {}: {} events kept, {} damaged regions ({} bytes) dropped",
         a.input.display(),
         a.output.display(),
         kept,
-        reader.skipped().len(),
-        reader.skipped_bytes()
+        stats.skipped_regions,
+        stats.skipped_bytes
     );
-    Ok(ExitCode::SUCCESS)
+    Ok(Exit::Ok)
 }

@@ -3,15 +3,16 @@
 use std::collections::BTreeMap;
 use std::io::IsTerminal;
 use std::path::PathBuf;
-use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use lcm_log::{LogItem, LogReader};
+use lcm_log::LogItem;
 use lhd_app::cli::CommonArgs;
+use lhd_app::exit::{Exit, UsageContext, usage};
+use lhd_app::log_input::{LogInput, LogStats, check_not_empty, skip_line, summary_line};
 use lhd_app::shutdown::Shutdown;
 use regex::Regex;
 use serde::Deserialize;
@@ -174,29 +175,33 @@ struct Counts {
     published: u64,
     per_channel: BTreeMap<String, u64>,
     publish_errors: u64,
-    skipped_regions: u64,
-    skipped_bytes: u64,
+    /// What the first pass read (the others read the same file again).
+    first_pass: Option<LogStats>,
     passes: u64,
 }
 
-pub fn run(a: PlayArgs) -> Result<ExitCode> {
+pub fn run(a: PlayArgs) -> Result<Exit> {
     let (cfg, _path): (FileConfig, _) = a.common.load_config("logger.toml")?;
     let cfg = cfg.replay;
     let speed = a.speed.unwrap_or(cfg.speed);
     let speed_ok = speed.is_finite() && speed > 0.0;
     if !a.fast && !speed_ok {
-        bail!("speed must be a positive number, got {speed}");
+        return Err(usage(format!(
+            "speed must be a positive number, got {speed}"
+        )));
     }
     if !(a.start.is_finite() && a.start >= 0.0) {
-        bail!("--start must be a non-negative number of seconds");
+        return Err(usage("--start must be a non-negative number of seconds"));
     }
     if let Some(end) = a.end
         && !(end.is_finite() && end > a.start)
     {
-        bail!("--end must be after --start");
+        return Err(usage("--end must be after --start"));
     }
-    let filter = anchored(&a.channels, "--channels")?;
-    let renames = parse_renames(&a.rename)?;
+    let filter = anchored(&a.channels, "--channels").usage()?;
+    let renames = parse_renames(&a.rename).usage()?;
+    // The log first: a missing file is reported before the bus is touched.
+    drop(LogInput::open(&a.log)?);
     let url = a.common.resolve_lcm_url(Some(&cfg.lcm_url));
     let lcm = lcm::Lcm::new(url.as_deref()).context("cannot create the LCM instance")?;
     let shutdown = Shutdown::install()?;
@@ -227,12 +232,15 @@ pub fn run(a: PlayArgs) -> Result<ExitCode> {
     let mut n = Counts::default();
     'passes: loop {
         n.passes += 1;
-        let mut reader = LogReader::open(&a.log)?;
-        pb.set_length(reader.total_len().unwrap_or(0));
+        let mut log = LogInput::open(&a.log)?.quiet();
+        pb.set_length(log.stats().file_bytes);
         let mut first_ts: Option<i64> = None;
         // Playback origin: wall-clock instant and log time of the first published event.
         let mut origin: Option<(Instant, i64)> = None;
-        while let Some(item) = reader.next_item()? {
+        while let Some(item) = log.next_item()? {
+            if n.passes == 1 {
+                n.first_pass = Some(log.stats());
+            }
             if shutdown.requested() {
                 break 'passes;
             }
@@ -240,9 +248,7 @@ pub fn run(a: PlayArgs) -> Result<ExitCode> {
                 LogItem::Event(e) => e,
                 LogItem::Skipped(s) => {
                     if n.passes == 1 {
-                        n.skipped_regions += 1;
-                        n.skipped_bytes += s.bytes;
-                        say(&pb, crate::report_skip(&a.log, &s));
+                        say(&pb, skip_line(&a.log, &s));
                     }
                     continue;
                 }
@@ -299,7 +305,7 @@ pub fn run(a: PlayArgs) -> Result<ExitCode> {
                     }
                 }
             }
-            pb.set_position(reader.offset());
+            pb.set_position(log.reader().offset());
             pb.set_message(format!(
                 "log t+{rel_s:.2} s  {}  {} published{}",
                 fmt_utime(e.timestamp_us),
@@ -311,11 +317,19 @@ pub fn run(a: PlayArgs) -> Result<ExitCode> {
                 }
             ));
         }
+        if n.passes == 1 {
+            let stats = log.stats();
+            n.first_pass = Some(stats);
+            if a.end.is_none() {
+                // The whole file was read: one valid event at least, or it is an error.
+                if stats.skipped_regions > 0 {
+                    say(&pb, summary_line(&a.log, &stats));
+                }
+                check_not_empty(&a.log, &stats)?;
+            }
+        }
         if !a.looping {
             break;
-        }
-        if first_ts.is_none() {
-            bail!("{} holds no events: nothing to loop over", a.log.display());
         }
     }
     pb.finish_and_clear();
@@ -331,15 +345,15 @@ pub fn run(a: PlayArgs) -> Result<ExitCode> {
     for (ch, c) in &n.per_channel {
         eprintln!("  {ch}: {c}");
     }
-    if n.skipped_regions > 0 {
-        eprintln!(
-            "damaged log: {} regions ({} bytes) skipped; every intact event was played",
-            n.skipped_regions, n.skipped_bytes
-        );
+    if let Some(stats) = n.first_pass
+        && stats.skipped_regions > 0
+        && (interrupted || a.end.is_some())
+    {
+        eprintln!("{} (until where it stopped)", summary_line(&a.log, &stats));
     }
     if n.publish_errors > 0 {
         eprintln!("{} publish errors", n.publish_errors);
-        return Ok(ExitCode::FAILURE);
+        return Ok(Exit::Failure);
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(Exit::Ok)
 }
