@@ -1,10 +1,11 @@
 //! The launch file.
 
-use anyhow::{Result, bail};
+use anyhow::Result;
+use lhd_app::exit::usage;
 use serde::Deserialize;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-/// `config/launch.toml`.
+/// `config/launch.toml`. Paths in it are relative to the folder of the launch file.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LaunchConfig {
@@ -14,6 +15,9 @@ pub struct LaunchConfig {
     pub scenario: String,
     /// Parent folder of the run folders (`{out}` is `out_dir/launch-<unix time>`).
     pub out_dir: String,
+    /// The launch file's folder (`{dir}` in arguments), set by [`LaunchConfig::resolve_paths`].
+    #[serde(skip)]
+    pub dir: PathBuf,
     /// Seconds a program gets to exit after SIGINT before it is killed.
     pub stop_timeout_s: f64,
     /// The private multicast bus.
@@ -72,10 +76,11 @@ pub struct Display {
 pub struct Process {
     /// Name shown to the user and used for its log file.
     pub name: String,
-    /// Program: a workspace binary name (found beside lhd-launch) or a path.
+    /// Program: a workspace binary name (found beside lhd-launch, else on PATH) or a path
+    /// (relative to the launch file's folder).
     pub program: String,
-    /// Arguments; `{scenario}`, `{out}` and `{url}` are substituted. `--lcm-url {url}` is added
-    /// unless `pass_url = false`.
+    /// Arguments; `{scenario}`, `{out}`, `{url}` and `{dir}` (the launch file's folder) are
+    /// substituted. `--lcm-url {url}` is added unless `pass_url = false`.
     #[serde(default)]
     pub args: Vec<String>,
     /// Seconds to wait after starting the previous program.
@@ -89,25 +94,78 @@ pub struct Process {
     pub enabled: bool,
 }
 
+/// `path` relative to `dir` (unchanged when absolute), with `.` and `..` taken out.
+fn under(dir: &Path, path: &str) -> String {
+    use std::path::Component;
+    let p = Path::new(path);
+    if p.is_absolute() {
+        return path.to_owned();
+    }
+    let mut out = PathBuf::new();
+    for c in dir.join(p).components() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir
+                if matches!(out.components().next_back(), Some(Component::Normal(_))) =>
+            {
+                out.pop();
+            }
+            other => out.push(other),
+        }
+    }
+    out.display().to_string()
+}
+
 impl LaunchConfig {
-    /// Checks values that serde cannot.
+    /// Makes the launch file's relative paths (`scenario`, `out_dir`, programs given as paths)
+    /// relative to its folder `dir`, so that the launch works from any folder.
+    pub fn resolve_paths(&mut self, dir: &Path) {
+        self.dir = dir.to_path_buf();
+        self.scenario = under(dir, &self.scenario);
+        self.out_dir = under(dir, &self.out_dir);
+        for p in &mut self.processes {
+            if Path::new(&p.program).components().count() > 1 {
+                p.program = under(dir, &p.program);
+            }
+        }
+    }
+
+    /// Checks values that serde cannot, and that the scenario exists. Every error is a usage
+    /// error (exit status 2).
     pub fn validate(&self) -> Result<()> {
         if !self.duration_s.is_finite() || self.duration_s < 0.0 {
-            bail!("duration_s must be >= 0, got {}", self.duration_s);
+            return Err(usage(format!(
+                "the duration must be >= 0 seconds (0 runs until Ctrl-C), got {}",
+                self.duration_s
+            )));
         }
         if !self.display.refresh_s.is_finite() || self.display.refresh_s <= 0.0 {
-            bail!("display.refresh_s must be > 0");
+            return Err(usage("display.refresh_s must be > 0"));
         }
         if !self.stop_timeout_s.is_finite() || self.stop_timeout_s < 0.0 {
-            bail!("stop_timeout_s must be >= 0");
+            return Err(usage("stop_timeout_s must be >= 0"));
         }
         if self.processes.iter().filter(|p| p.enabled).count() == 0 {
-            bail!("the launch file starts no program ([[process]] entries)");
+            return Err(usage(
+                "the launch file starts no program ([[process]] entries)",
+            ));
         }
         let mut names: Vec<&str> = self.processes.iter().map(|p| p.name.as_str()).collect();
         names.sort();
         if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
-            bail!("two processes are named `{}`", w[0]);
+            return Err(usage(format!("two processes are named `{}`", w[0])));
+        }
+        let uses_scenario = self
+            .processes
+            .iter()
+            .filter(|p| p.enabled)
+            .any(|p| p.args.iter().any(|a| a.contains("{scenario}")));
+        if uses_scenario && !Path::new(&self.scenario).is_file() {
+            return Err(usage(format!(
+                "scenario file {} not found (`scenario` of the launch file is relative to its \
+                 folder; --scenario to the current folder)",
+                self.scenario
+            )));
         }
         Ok(())
     }
@@ -116,5 +174,24 @@ impl LaunchConfig {
     pub fn run_dir(&self) -> PathBuf {
         let t = lhd_app::clock::now_utime() / 1_000_000;
         PathBuf::from(&self.out_dir).join(format!("launch-{t}"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::under;
+    use std::path::Path;
+
+    #[test]
+    fn paths_are_made_relative_to_the_launch_file() {
+        let d = Path::new("/repo/config");
+        assert_eq!(
+            under(d, "scenarios/a.toml"),
+            "/repo/config/scenarios/a.toml"
+        );
+        assert_eq!(under(d, "../out"), "/repo/out");
+        assert_eq!(under(d, "./x/../y"), "/repo/config/y");
+        assert_eq!(under(d, "/abs/s.toml"), "/abs/s.toml");
+        assert_eq!(under(Path::new("config"), "../out"), "out");
     }
 }

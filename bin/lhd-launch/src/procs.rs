@@ -75,6 +75,7 @@ pub fn plan(cfg: &LaunchConfig, url: &str, run_dir: &Path) -> Result<Vec<Planned
                 a.replace("{scenario}", &cfg.scenario)
                     .replace("{out}", &out)
                     .replace("{url}", url)
+                    .replace("{dir}", &cfg.dir.display().to_string())
             })
             .collect();
         if p.pass_url {
@@ -96,6 +97,38 @@ struct Running {
     planned: Planned,
     child: Child,
     exited: Option<std::process::ExitStatus>,
+}
+
+/// A program that exited, and how.
+#[derive(Debug, Clone)]
+pub struct Exited {
+    /// Its name in the launch file.
+    pub name: String,
+    /// Its exit status.
+    pub status: std::process::ExitStatus,
+    /// Its log file.
+    pub log: PathBuf,
+    /// It was killed because it did not stop in time.
+    pub killed: bool,
+}
+
+impl Exited {
+    /// It ended with an error: a non-zero status, a signal, or killed for not stopping.
+    pub fn failed(&self) -> bool {
+        self.killed || !self.status.success()
+    }
+
+    /// The last `n` lines of its log.
+    pub fn last_lines(&self, n: usize) -> Vec<String> {
+        let text = std::fs::read(&self.log)
+            .map(|b| String::from_utf8_lossy(&b).into_owned())
+            .unwrap_or_default();
+        let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
+        lines[lines.len().saturating_sub(n)..]
+            .iter()
+            .map(|l| l.to_string())
+            .collect()
+    }
 }
 
 /// The started programs.
@@ -149,22 +182,23 @@ impl Group {
         Ok(group)
     }
 
-    /// Reports programs that exited since the last call.
-    pub fn check_exits(&mut self) -> Option<String> {
-        let mut notes = Vec::new();
+    /// The programs that exited since the last call.
+    pub fn check_exits(&mut self) -> Vec<Exited> {
+        let mut out = Vec::new();
         for r in &mut self.procs {
             if r.exited.is_none()
                 && let Ok(Some(status)) = r.child.try_wait()
             {
                 r.exited = Some(status);
-                notes.push(format!(
-                    "{} exited ({status}); its log: {}",
-                    r.planned.name,
-                    r.planned.log.display()
-                ));
+                out.push(Exited {
+                    name: r.planned.name.clone(),
+                    status,
+                    log: r.planned.log.clone(),
+                    killed: false,
+                });
             }
         }
-        (!notes.is_empty()).then(|| notes.join("; "))
+        out
     }
 
     /// True when no program is left running.
@@ -173,8 +207,10 @@ impl Group {
     }
 
     /// SIGINT to every program (last started first), then SIGKILL to those still running after
-    /// `timeout`.
-    pub fn stop(&mut self, timeout: Duration) {
+    /// `timeout`. Returns how those still running ended.
+    pub fn stop(&mut self, timeout: Duration) -> Vec<Exited> {
+        let running: Vec<bool> = self.procs.iter().map(|r| r.exited.is_none()).collect();
+        let mut killed = vec![false; self.procs.len()];
         for r in self.procs.iter().rev() {
             if r.exited.is_none() {
                 let _ = kill(Pid::from_raw(r.child.id() as i32), Signal::SIGINT);
@@ -197,7 +233,7 @@ impl Group {
             }
             std::thread::sleep(Duration::from_millis(50));
         }
-        for r in &mut self.procs {
+        for (i, r) in self.procs.iter_mut().enumerate() {
             if r.exited.is_none() {
                 println!(
                     "lhd-launch: {} did not stop in time: killed",
@@ -205,6 +241,7 @@ impl Group {
                 );
                 let _ = r.child.kill();
                 r.exited = r.child.wait().ok();
+                killed[i] = true;
             }
         }
         for r in &self.procs {
@@ -212,6 +249,19 @@ impl Group {
                 println!("lhd-launch: {:<16} {s}", r.planned.name);
             }
         }
+        self.procs
+            .iter()
+            .zip(running.iter().zip(&killed))
+            .filter(|(_, (was_running, _))| **was_running)
+            .filter_map(|(r, (_, &killed))| {
+                Some(Exited {
+                    name: r.planned.name.clone(),
+                    status: r.exited?,
+                    log: r.planned.log.clone(),
+                    killed,
+                })
+            })
+            .collect()
     }
 }
 
