@@ -18,14 +18,24 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use lcm::Lcm;
+use lhd_app::exit::{Exit, UsageContext};
+
+const EXAMPLES: &str = "\
+Examples:
+  lcm-example publish --channel EXAMPLE --rate 10 --count 20
+  lcm-example publish --size 1400000 --rate 10 --count 10      # messages the size of a point cloud
+  lcm-example listen --channel-regex 'EXAMPLE.*'               # until Ctrl-C
+
+Exit status: 0 done, 1 failure while working, 2 usage or configuration error.";
 
 #[derive(Debug, Parser)]
-#[command(version, about = "Publish/subscribe example over LCM")]
+#[command(version, about = "Publish/subscribe example over LCM", after_help = EXAMPLES)]
 struct Cli {
     /// LCM URL, e.g. udpm://239.255.76.67:7667?ttl=0&recv_buf_size=4194304 (default:
     /// $LCM_DEFAULT_URL, else LCM's default). A listener of messages over about 100 kB needs
-    /// `recv_buf_size=4194304`, or the kernel drops them.
-    #[arg(long, global = true)]
+    /// `recv_buf_size=4194304` (or the system's default receive buffer raised, as
+    /// scripts/setup.sh does), or the kernel drops them.
+    #[arg(long, global = true, value_parser = lhd_app::cli::parse_lcm_url)]
     lcm_url: Option<String>,
     #[command(subcommand)]
     command: Command,
@@ -69,29 +79,17 @@ struct ListenArgs {
 }
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .init();
+    lhd_app::init_tracing(0);
     let cli = Cli::parse();
-    match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("lcm-example: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    lhd_app::exit::report("lcm-example", run(cli).map(|()| Exit::Ok))
 }
 
 fn run(cli: Cli) -> Result<()> {
     // Check the arguments before touching the network.
     match &cli.command {
-        Command::Publish(args) => validate_publish(args)?,
+        Command::Publish(args) => validate_publish(args).usage()?,
         Command::Listen(args) => {
-            idle_timeout(args)?;
+            idle_timeout(args).usage()?;
         }
     }
     let stop = Arc::new(AtomicBool::new(false));

@@ -114,9 +114,9 @@ fn run(args: Args) -> Result<Exit> {
         }
         return Ok(Exit::Ok);
     }
-    lhd_app::output::writable_dir(&run_dir)?;
-    // The bus first: a URL that cannot be used stops the launch before any program starts.
+    // The bus first: a URL that cannot be used stops the launch before anything is created.
     let lcm = lcm::Lcm::new(Some(&url)).with_context(|| format!("cannot open LCM on {url}"))?;
+    lhd_app::output::writable_dir(&run_dir)?;
     let mon = monitor::Monitor::subscribe(&lcm, cfg.display.clone())?;
 
     let shutdown = lhd_app::shutdown::Shutdown::install()?;

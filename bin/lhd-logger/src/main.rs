@@ -41,8 +41,8 @@ use crate::writer::{Msg, WriterConfig, WriterShared};
 
 const EXAMPLES: &str = "\
 Examples:
-  lhd-logger run.lcmlog                                        # every channel into run.lcmlog, until Ctrl-C
-  lhd-logger run.lcmlog --overwrite --duration 2               # replace run.lcmlog; stop after 2 s
+  lhd-logger rec.lcmlog                                        # every channel into rec.lcmlog, until Ctrl-C
+  lhd-logger rec.lcmlog --overwrite --duration 2               # replace rec.lcmlog; stop after 2 s
   lhd-logger --channels 'LIDAR_POINTS|LHD_ANGLES' --duration 2 # automatically named files in logs/
   lhd-logger big.lcmlog --duration 2 --set logger.rotate_size_mib=256 --set logger.max_total_gib=2
 
@@ -201,6 +201,10 @@ fn run(cli: Cli) -> Result<Exit> {
         .context("cannot install the SIGXFSZ handler")?;
     let shutdown = Shutdown::install()?;
 
+    // The bus first: a URL that cannot be used stops the logger before it creates anything.
+    let url = listen_url(cli.common.resolve_lcm_url(Some(&cfg.lcm_url)));
+    let lcm = lcm::Lcm::new(url.as_deref()).context("cannot create the LCM instance")?;
+
     let names = match &cli.file {
         Some(f) => {
             lhd_app::output::writable_dir(folder_of(f))?;
@@ -211,9 +215,6 @@ fn run(cli: Cli) -> Result<Exit> {
             Names::automatic(&cfg.output_dir, &cfg.prefix, cfg.naming, cli.overwrite)
         }
     };
-
-    let url = listen_url(cli.common.resolve_lcm_url(Some(&cfg.lcm_url)));
-    let lcm = lcm::Lcm::new(url.as_deref()).context("cannot create the LCM instance")?;
 
     // The first file is opened before anything is received: a bad path fails at once.
     let shared = Arc::new(WriterShared::default());

@@ -34,10 +34,20 @@ use crate::sim_setup::{LogOut, SimArgs, next_slot, sleep_until};
 
 const PROGRAM: &str = "lidar-publisher";
 
+const EXAMPLES: &str = "\
+Examples:
+  lidar-publisher                                              # simulated scans at 10 Hz, until Ctrl-C
+  lidar-publisher --scenario config/scenarios/wall_left.toml --duration 3
+  lidar-publisher --out scans.lcmlog --duration 2 --overwrite  # 2 s of scans into a log, faster than real time
+  lidar-publisher --duration 2 --set lidar.rate_hz=5
+
+Exit status: 0 done, 1 failure while working, 2 usage or configuration error.";
+
 #[derive(Debug, Parser)]
 #[command(
     version,
-    about = "Publish LiDAR scans from the simulated mine or from PCD/PLY files"
+    about = "Publish LiDAR scans from the simulated mine or from PCD/PLY files",
+    after_help = EXAMPLES
 )]
 struct Cli {
     /// Publish the PCD/PLY files of this folder (sorted by name) instead of simulating.
@@ -65,13 +75,7 @@ struct Cli {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     lhd_app::init_tracing(cli.common.verbose);
-    match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("{PROGRAM}: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    lhd_app::exit::report(PROGRAM, run(cli).map(|()| lhd_app::exit::Exit::Ok))
 }
 
 fn role(h: Hit) -> i8 {
@@ -109,7 +113,7 @@ fn run(cli: Cli) -> Result<()> {
     if let Some(r) = cli.rate
         && !(r > 0.0 && r <= 1000.0)
     {
-        bail!("--rate must be in (0, 1000] Hz");
+        return Err(lhd_app::exit::usage("--rate must be in (0, 1000] Hz"));
     }
     let extra: Vec<String> = cli
         .rate

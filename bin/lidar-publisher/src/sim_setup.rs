@@ -17,8 +17,9 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use lhd_app::cli::CommonArgs;
+use lhd_app::exit::UsageContext;
 use lhd_sim::config::PublishersConfig;
 use lhd_sim::{Scenario, ScenarioFile, SimConfig, Simulation, Timeline};
 
@@ -99,7 +100,8 @@ pub fn load_sim_config(common: &CommonArgs, extra: &[String]) -> Result<(SimConf
     let config: SimConfig = toml::Value::Table(table)
         .try_into()
         .map_err(|e| anyhow::anyhow!("{}: {}", path.display(), e.to_string().trim_end()))
-        .context("invalid configuration")?;
+        .context("invalid configuration")
+        .usage()?;
     tracing::info!("configuration: {}", path.display());
     Ok((config, path))
 }
@@ -110,16 +112,17 @@ pub fn load(common: &CommonArgs, args: &SimArgs, extra: &[String]) -> Result<Set
     let publishers = config
         .publishers
         .take()
-        .context("the configuration has no [publishers] section")?;
+        .context("the configuration has no [publishers] section")
+        .usage()?;
     if !(publishers.heartbeat_period_s > 0.0
         && publishers.truth_rate_hz > 0.0
         && publishers.scans_rate_hz > 0.0
         && (0.0..=1.0).contains(&publishers.behind_warning_fraction))
     {
-        bail!(
+        return Err(lhd_app::exit::usage(format!(
             "{}: [publishers] needs positive periods and rates and a warning fraction in [0, 1]",
             config_path.display()
-        );
+        )));
     }
     let scenario_path = match &args.scenario {
         Some(p) => p.clone(),
@@ -129,11 +132,14 @@ pub fn load(common: &CommonArgs, args: &SimArgs, extra: &[String]) -> Result<Set
         }
     };
     let text = std::fs::read_to_string(&scenario_path)
-        .with_context(|| format!("cannot read scenario {}", scenario_path.display()))?;
-    let file: ScenarioFile =
-        toml::from_str(&text).with_context(|| format!("scenario {}", scenario_path.display()))?;
+        .with_context(|| format!("cannot read scenario {}", scenario_path.display()))
+        .usage()?;
+    let file: ScenarioFile = toml::from_str(&text)
+        .with_context(|| format!("scenario {}", scenario_path.display()))
+        .usage()?;
     let scenario = Scenario::new(file, config.scene.truck_pose)
-        .with_context(|| format!("scenario {}", scenario_path.display()))?;
+        .with_context(|| format!("scenario {}", scenario_path.display()))
+        .usage()?;
     let seed = args.seed.unwrap_or(publishers.seed);
     let sim = Simulation::new(config, scenario, seed).context("cannot build the simulated mine")?;
     let start = match (args.start_utime, args.once) {
