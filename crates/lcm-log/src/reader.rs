@@ -9,7 +9,7 @@ use crate::{Event, HEADER_LEN, LogError, MAX_CHANNEL_LEN, MAX_DATA_LEN, SYNC_WOR
 
 const SYNC_BYTES: [u8; 4] = SYNC_WORD.to_be_bytes();
 /// Smallest read from the underlying reader.
-const READ_CHUNK: usize = 64 * 1024;
+pub(crate) const READ_CHUNK: usize = 64 * 1024;
 /// Largest single read (a plausible but false header must not make us zero huge buffers at once).
 const MAX_READ_CHUNK: usize = 4 * 1024 * 1024;
 

@@ -209,6 +209,53 @@ fn garbage_between_events_is_skipped_and_reported_in_order() {
     assert_eq!(r.skipped_bytes(), 1000);
 }
 
+/// Garbage of 64-200 KiB (more than one read chunk) before an event whose sync word falls at
+/// every alignment around the reader's read boundaries: the event, and all after it, are read,
+/// and exactly the garbage is reported. The garbage is full of sync-word prefixes
+/// (`ED A1 DA` followed by something else), so partial matches sit on the boundaries too.
+///
+/// The reader resynchronises in windows of the bytes it has; it keeps the last 3 of a window
+/// for the next one, because a sync word may straddle the two reads. The windows end at
+/// multiples of the read chunk (the first ends at twice the chunk: the first read already
+/// holds the event before the garbage), so the sync word is put from 16 bytes before to
+/// 16 bytes after each of them.
+#[test]
+fn resynchronises_over_garbage_larger_than_a_read_at_every_alignment() {
+    use crate::reader::READ_CHUNK;
+    let events = sample_events();
+    let before = encode(&events[..1]);
+    let after = encode(&events[1..]);
+    let pattern = [0x55u8, 0xED, 0xA1, 0xDA];
+    let mut checked = 0;
+    for boundary in [2 * READ_CHUNK, 3 * READ_CHUNK] {
+        for sync_at in boundary - 16..=boundary + 16 {
+            let garbage_len = sync_at - before.len();
+            assert!((64 * 1024..=200 * 1024).contains(&garbage_len));
+            let garbage: Vec<u8> = pattern.iter().copied().cycle().take(garbage_len).collect();
+            let bytes = [before.clone(), garbage, after.clone()].concat();
+            for known_len in [false, true] {
+                let (got, skipped) = read_all(&bytes, known_len);
+                assert_eq!(
+                    got, events,
+                    "sync word at {sync_at} ({} bytes of garbage), known length {known_len}",
+                    garbage_len
+                );
+                assert_eq!(
+                    skipped,
+                    vec![Skipped {
+                        offset: before.len() as u64,
+                        bytes: garbage_len as u64,
+                        reason: SkipReason::NoSyncWord
+                    }],
+                    "sync word at {sync_at}"
+                );
+                checked += 1;
+            }
+        }
+    }
+    assert_eq!(checked, 2 * 33 * 2);
+}
+
 #[test]
 fn damaged_length_does_not_swallow_the_following_events() {
     let events = sample_events();
