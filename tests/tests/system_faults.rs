@@ -7,7 +7,9 @@
 //!   are counted, and the detectors recover when the garbage stops.
 //!
 //! The LiDAR runs at half resolution here (0.5 deg, 28,800 rays) to keep two cores free enough
-//! for the timing; the detectors run their shipped configuration.
+//! for the timing; the detectors run their shipped configuration, and the deadlines are read
+//! from it: FAULT must come within the configured stale period plus [`SCHEDULING_ALLOWANCE`],
+//! never before it, with the reason the detector gives for exactly that fault.
 
 mod log_util;
 
@@ -21,8 +23,63 @@ use log_util::*;
 
 const SCENARIO: &str = "wall_centre.toml";
 
+/// How late a FAULT may be beyond the configured stale period: the detector's wake-up after the
+/// deadline, its scheduling and the status's way to the test's subscriber, on the two shared
+/// cores of the test machine with the suite running. Measured (2026-12-21, this 2-core host,
+/// load 8-10): the tunnel detector said "no LiDAR frame for 318-319 ms" for a 300 ms limit, the
+/// truck detector "sample age 64.0-65.7 ms" for a 60 ms limit, i.e. 4-19 ms late; the allowance
+/// is five times the worst of that. (The previous tests allowed 400 ms: a 60 ms limit set to
+/// 600 ms still passed.)
+const SCHEDULING_ALLOWANCE: Duration = Duration::from_millis(100);
+
 fn config(name: &str) -> String {
     format!("{}/../config/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A number of a shipped configuration file, `section.key`.
+fn config_number(file: &str, key: &str) -> f64 {
+    let text = std::fs::read_to_string(config(file)).expect("read the configuration");
+    let table: toml::Table = toml::from_str(&text).expect("TOML");
+    let (section, k) = key.split_once('.').expect("section.key");
+    table[section][k]
+        .as_float()
+        .or_else(|| table[section][k].as_integer().map(|i| i as f64))
+        .unwrap_or_else(|| panic!("{file}: {key} is not a number"))
+}
+
+/// The tunnel detector's promise: FAULT once no frame came for this long.
+fn tunnel_frame_timeout() -> Duration {
+    Duration::from_secs_f64(
+        config_number("tunnel-detector.toml", "timing.lidar_period")
+            * config_number("tunnel-detector.toml", "timing.frame_timeout_periods"),
+    )
+}
+
+/// The tunnel detector's limit on the age of the angles at a frame's time (kinematic mode).
+fn tunnel_angle_timeout() -> Duration {
+    Duration::from_secs_f64(
+        config_number("tunnel-detector.toml", "timing.angle_period")
+            * config_number("tunnel-detector.toml", "timing.angle_timeout_periods"),
+    )
+}
+
+/// The truck detector's promise: FAULT once the angles are older than this.
+fn truck_angle_timeout() -> Duration {
+    Duration::from_secs_f64(
+        config_number("truck-detector.toml", "detector.angle_period_s")
+            * config_number("truck-detector.toml", "detector.stale_periods"),
+    )
+}
+
+/// The milliseconds in `reason` read with the pattern `prefix{N} ms...`.
+fn ms_after(reason: &str, prefix: &str) -> Option<f64> {
+    reason
+        .strip_prefix(prefix)?
+        .split(" ms")
+        .next()?
+        .trim()
+        .parse()
+        .ok()
 }
 
 fn lidar_publisher(url: &str) -> Proc {
@@ -125,19 +182,28 @@ fn first_fault_after(
     None
 }
 
-/// Asserts a FAULT with a reason arrives within `bound` of `since` (plus 400 ms of scheduling slack
-/// on a loaded two-core machine), and prints the delay measured.
-fn fault_within(c: &Collector, since: Instant, bound: Duration, what: &str) {
+/// The first FAULT after `since` (a kill), which must come within `limit` plus the scheduling
+/// allowance; prints the delay and the reason.
+fn fault_within(c: &Collector, since: Instant, limit: Duration, what: &str) -> CollisionStatus {
     let (fault, delay) = first_fault_after(c, since, Duration::from_secs(5))
         .unwrap_or_else(|| panic!("{what}: no FAULT within 5 s"));
     eprintln!("{what}: FAULT {delay:?} later: {}", fault.fault_reason);
     assert!(
-        delay <= bound + Duration::from_millis(400),
-        "{what}: FAULT came {delay:?} later"
+        delay <= limit + SCHEDULING_ALLOWANCE,
+        "{what}: FAULT came {delay:?} later; the limit is {limit:?} (+ {SCHEDULING_ALLOWANCE:?}): {}",
+        fault.fault_reason
     );
+    fault
+}
+
+/// The measured age in a reason is at or beyond the limit (never early) and within the
+/// allowance beyond it.
+fn assert_age(what: &str, reason: &str, age_ms: Option<f64>, limit: Duration) {
+    let age = age_ms.unwrap_or_else(|| panic!("{what}: unexpected reason {reason:?}"));
+    let limit_ms = limit.as_secs_f64() * 1e3;
     assert!(
-        !fault.fault_reason.is_empty(),
-        "{what}: FAULT without a reason"
+        age >= limit_ms && age <= limit_ms + SCHEDULING_ALLOWANCE.as_secs_f64() * 1e3,
+        "{what}: {reason:?}: age {age} ms for a limit of {limit_ms} ms"
     );
 }
 
@@ -171,27 +237,37 @@ fn killed_publishers_give_fault_within_three_periods_and_recovery() {
         &mut [&mut kd],
     );
 
-    // The LiDAR dies: the tunnel detector has no frame for three periods (0.3 s) -> FAULT.
+    // The LiDAR dies: the tunnel detector has no frame for three periods (0.3 s) -> FAULT, at
+    // most the timeout after the kill (the last frame came before it).
     kill(lidar);
     let killed = Instant::now();
-    // Three periods after the last frame (which came at most one period before the kill).
-    fault_within(
-        &tunnel,
-        killed,
-        Duration::from_millis(300),
+    let timeout = tunnel_frame_timeout();
+    let fault = fault_within(&tunnel, killed, timeout, "tunnel, LiDAR killed");
+    let prefix = "no LiDAR frame for ";
+    assert_age(
         "tunnel, LiDAR killed",
+        &fault.fault_reason,
+        ms_after(&fault.fault_reason, prefix),
+        timeout,
     );
-    // It keeps saying FAULT while the LiDAR is away (never a stale CLEAR).
+    // It keeps saying FAULT while the LiDAR is away (never a stale CLEAR), once a period, with
+    // the silence growing.
     std::thread::sleep(Duration::from_millis(800));
     let late: Vec<_> = statuses_since(&tunnel, killed + Duration::from_millis(700));
     assert!(
         !late.is_empty(),
         "the detector went silent instead of reporting FAULT"
     );
-    assert!(
-        late.iter().all(|(s, _)| s.state == CollisionStatus::FAULT),
-        "non-FAULT without a LiDAR"
-    );
+    for (s, _) in &late {
+        assert_eq!(s.state, CollisionStatus::FAULT, "non-FAULT without a LiDAR");
+        let silent = ms_after(&s.fault_reason, prefix)
+            .unwrap_or_else(|| panic!("unexpected reason {:?}", s.fault_reason));
+        assert!(
+            silent >= 700.0,
+            "{:?} 700 ms after the kill",
+            s.fault_reason
+        );
+    }
 
     // The LiDAR returns: the detector recovers.
     let lidar = lidar_publisher(&url);
@@ -208,15 +284,38 @@ fn killed_publishers_give_fault_within_three_periods_and_recovery() {
     // kinematic tunnel detector both say FAULT.
     kill(angles);
     let killed = Instant::now();
-    fault_within(
-        &truck,
-        killed,
-        Duration::from_millis(60),
-        "truck, angles killed",
+    let limit = truck_angle_timeout();
+    let fault = fault_within(&truck, killed, limit, "truck, angles killed");
+    let limit_ms = limit.as_secs_f64() * 1e3;
+    let reason = &fault.fault_reason;
+    assert!(
+        reason.ends_with(&format!(", limit {limit_ms:.1} ms")),
+        "the configured limit in {reason:?}"
     );
-    let (tfault, _) = first_fault_after(&tunnel, killed, Duration::from_secs(5))
-        .expect("kinematic tunnel FAULT without angles");
-    assert!(!tfault.fault_reason.is_empty());
+    assert_age(
+        "truck, angles killed",
+        reason,
+        ms_after(reason, "LHD_ANGLES stale: sample age "),
+        limit,
+    );
+    // The tunnel detector judges a frame (at most one frame period plus its timeout later)
+    // without angles near its time.
+    let frame_period =
+        Duration::from_secs_f64(config_number("tunnel-detector.toml", "timing.lidar_period"));
+    let angle_limit = tunnel_angle_timeout();
+    let tfault = fault_within(
+        &tunnel,
+        killed,
+        frame_period + angle_limit,
+        "kinematic tunnel, angles killed",
+    );
+    let reason = &tfault.fault_reason;
+    let age = ms_after(reason, "inclinations stale: nearest sample ")
+        .unwrap_or_else(|| panic!("unexpected reason {reason:?}"));
+    assert!(
+        age > angle_limit.as_secs_f64() * 1e3,
+        "{reason:?}: stale only beyond {angle_limit:?}"
+    );
 
     let _angles = angle_publisher(&url);
     let back = Instant::now();
