@@ -7,6 +7,9 @@
 # lcm.spy.Spy directly. It first (re)builds build/lhd_types.jar from lcmtypes/*.lcm with
 # `lcm-gen -j` and `javac` when the jar is missing or older than any definition.
 # Without --lcm-url, LCM_DEFAULT_URL or LCM's default udpm://239.255.76.67:7667?ttl=0 is used.
+# Java LCM never sets its socket's receive buffer: it gets net.core.rmem_default, which must hold
+# a few 1.4 MB point clouds (scripts/setup.sh raises it to 8 MiB as root); the script warns when
+# it is below 4 MiB, as LIDAR_POINTS is then shown at 0 Hz.
 # Environment: LCM_JAR (default /usr/share/java/lcm.jar), JCHART2D_JAR
 # (default /usr/share/java/jchart2d.jar), LHD_TYPES_JAR (default build/lhd_types.jar);
 # for tests: LCM_SPY_MAIN (default lcm.spy.Spy) and LCM_SPY_EXTRA_CP (appended to the classpath).
@@ -35,6 +38,15 @@ done
 for tool in lcm-gen javac jar java; do
     command -v "$tool" >/dev/null || { echo "lcm-spy.sh: $tool not found" >&2; exit 1; }
 done
+
+# Measured: a Java subscriber got 0 of 100 clouds with Debian's 212,992 bytes, 100 with 4 MiB.
+RMEM_NEEDED=4194304
+rmem="$(cat /proc/sys/net/core/rmem_default 2>/dev/null || echo 0)"
+if [ "$rmem" -lt "$RMEM_NEEDED" ]; then
+    echo "lcm-spy.sh: WARNING: net.core.rmem_default is $rmem bytes: lcm-spy will show LIDAR_POINTS" >&2
+    echo "lcm-spy.sh: at about 0 Hz (its 1.4 MB clouds do not fit). Fix, as root: bash scripts/setup.sh" >&2
+    echo "lcm-spy.sh: or sysctl -w net.core.rmem_default=8388608" >&2
+fi
 
 stale=0
 if [ ! -f "$TYPES_JAR" ]; then
