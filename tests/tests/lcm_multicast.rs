@@ -264,9 +264,10 @@ fn lcm_example_rejects_bad_input_without_touching_the_network() {
         &["listen", "--idle-timeout=-1"],
     ] {
         let out = Command::new(&exe).args(args).output().unwrap();
-        assert!(!out.status.success(), "{args:?} succeeded");
         let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.contains("lcm-example: "), "{args:?}: {err}");
+        // Usage errors (README's exit-status table), from clap or the program itself.
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains("error: "), "{args:?}: {err}");
     }
 }
 

@@ -365,22 +365,25 @@ fn the_readme_watching_and_recording_blocks_work_as_written() {
             )
         })
         .collect();
+    // The sensors publish on a fixed clock: lcm-spy must show their rate within 5 %. The
+    // detectors publish one status per input, and on a loaded machine may fall a little behind
+    // (a 9.0 Hz tunnel detector was seen here at load 11): within 20 %; the heartbeats too.
     let rates = [
-        ("LIDAR_POINTS", 10.0),
-        ("SIM_TRUTH", 10.0),
-        ("TRUCK_POSE", 10.0),
-        ("TUNNEL_COLLISION", 10.0),
-        ("LHD_ANGLES", 50.0),
-        ("TRUCK_COLLISION", 50.0),
-        ("HEARTBEAT_LIDAR_PUBLISHER", 1.0),
-        ("HEARTBEAT_TUNNEL_DETECTOR", 1.0),
+        ("LIDAR_POINTS", 10.0, 0.05),
+        ("SIM_TRUTH", 10.0, 0.05),
+        ("TRUCK_POSE", 10.0, 0.05),
+        ("LHD_ANGLES", 50.0, 0.05),
+        ("TUNNEL_COLLISION", 10.0, 0.2),
+        ("TRUCK_COLLISION", 50.0, 0.2),
+        ("HEARTBEAT_LIDAR_PUBLISHER", 1.0, 0.2),
+        ("HEARTBEAT_TUNNEL_DETECTOR", 1.0, 0.2),
     ];
-    for (channel, hz) in rates {
+    for (channel, hz, tolerance) in rates {
         let (shown, bad) = rows
             .get(channel)
             .unwrap_or_else(|| panic!("lcm-spy has no row for {channel}: {rows:?}"));
         assert!(
-            (shown - hz).abs() <= 0.1 * hz,
+            (shown - hz).abs() <= tolerance * hz,
             "lcm-spy shows {channel} at {shown} Hz, not {hz}: {rows:?}"
         );
         assert_eq!(bad, "0", "{channel}: undecodable messages");
@@ -428,8 +431,12 @@ fn the_readme_watching_and_recording_blocks_work_as_written() {
             continue;
         }
         if line.command.contains("damaged.lcmlog") {
+            // Cut inside the last event (a power loss while writing it).
             let bytes = std::fs::read(&log).expect("run.lcmlog");
-            std::fs::write(d.join("damaged.lcmlog"), &bytes[..bytes.len() - 100]).expect("write");
+            let (events, _) = read_log(&log);
+            let last = events.last().expect("events").encoded_len();
+            std::fs::write(d.join("damaged.lcmlog"), &bytes[..bytes.len() - last / 2])
+                .expect("write");
         }
         run(line, d, &subs);
     }
