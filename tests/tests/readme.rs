@@ -109,7 +109,19 @@ impl Running {
 }
 
 impl Drop for Running {
+    /// SIGINT first, so that an `lhd-launch` stops its programs (a SIGKILL would leave them
+    /// running), then SIGKILL what is left after 10 s.
     fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = nix::sys::signal::kill(
+                nix::unistd::Pid::from_raw(self.child.id() as i32),
+                nix::sys::signal::Signal::SIGINT,
+            );
+            let end = Instant::now() + Duration::from_secs(10);
+            while Instant::now() < end && matches!(self.child.try_wait(), Ok(None)) {
+                std::thread::sleep(Duration::from_millis(50));
+            }
+        }
         let _ = self.child.kill();
         let _ = self.child.wait();
     }

@@ -169,6 +169,12 @@ pub fn run_examples(
                     Duration::ZERO
                 };
             if started.elapsed() > limit {
+                // SIGINT first: a launcher then stops the programs it started.
+                let _ = nix::sys::signal::kill(
+                    nix::unistd::Pid::from_raw(child.id() as i32),
+                    nix::sys::signal::Signal::SIGINT,
+                );
+                std::thread::sleep(Duration::from_secs(5));
                 let _ = child.kill();
                 let _ = child.wait();
                 break None;
