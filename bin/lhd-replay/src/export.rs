@@ -4,11 +4,12 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
-use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use lcm_codec::Message;
-use lcm_log::{Event, LogItem, LogReader};
+use lcm_log::Event;
+use lhd_app::exit::{Exit, UsageContext};
+use lhd_app::log_input::LogInput;
 use lhd_msgs::{CollisionStatus, Heartbeat, Inclination, LhdPose, PointCloud, SimTruth, TruckPose};
 
 use crate::cloud_files::{self, CloudFormat};
@@ -402,14 +403,15 @@ impl Exporter {
     }
 }
 
-pub fn run(a: ExportArgs) -> Result<ExitCode> {
+pub fn run(a: ExportArgs) -> Result<Exit> {
     let re = regex::Regex::new(&format!("^(?:{})$", a.channels))
-        .with_context(|| format!("--channels {:?} is not a regular expression", a.channels))?;
+        .with_context(|| format!("--channels {:?} is not a regular expression", a.channels))
+        .usage()?;
     let Some(out) = a.out.clone() else {
         return mcap(&a, &re);
     };
-    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
-    let mut reader = LogReader::open(&a.log)?;
+    let mut log = LogInput::open(&a.log)?;
+    lhd_app::output::writable_dir(&out)?;
     let mut ex = Exporter {
         dir: out.clone(),
         cloud_format: a.cloud_format,
@@ -420,11 +422,9 @@ pub fn run(a: ExportArgs) -> Result<ExitCode> {
         undecodable: BTreeMap::new(),
         unknown: BTreeMap::new(),
     };
-    while let Some(item) = reader.next_item()? {
-        match item {
-            LogItem::Event(e) if re.is_match(&e.channel) => ex.event(&e)?,
-            LogItem::Event(_) => {}
-            LogItem::Skipped(s) => eprintln!("{}", crate::report_skip(&a.log, &s)),
+    while let Some(e) = log.next_event()? {
+        if re.is_match(&e.channel) {
+            ex.event(&e)?;
         }
     }
     for t in ex.tables.values_mut() {
@@ -446,23 +446,14 @@ pub fn run(a: ExportArgs) -> Result<ExitCode> {
     for (ch, n) in &ex.undecodable {
         println!("{ch}: {n} undecodable messages skipped");
     }
-    if !reader.skipped().is_empty() {
-        println!(
-            "{} damaged regions ({} bytes) skipped",
-            reader.skipped().len(),
-            reader.skipped_bytes()
-        );
-    }
+    log.finish()?;
     println!("exported to {}", out.display());
-    Ok(if bad > 0 {
-        ExitCode::from(2)
-    } else {
-        ExitCode::SUCCESS
-    })
+    // Messages that could not be exported are a failure of the export (1), not a usage error.
+    Ok(Exit::failure_if(bad > 0))
 }
 
 /// `--mcap`: the whole log as one MCAP file.
-fn mcap(a: &ExportArgs, re: &regex::Regex) -> Result<ExitCode> {
+fn mcap(a: &ExportArgs, re: &regex::Regex) -> Result<Exit> {
     let path = a.mcap.as_deref().context("--out or --mcap")?;
     let machine_path = match &a.machine {
         Some(p) => Some(p.clone()),
@@ -496,9 +487,5 @@ fn mcap(a: &ExportArgs, re: &regex::Regex) -> Result<ExitCode> {
         println!("{ch}: {n} undecodable messages skipped");
     }
     println!("exported to {}", path.display());
-    Ok(if s.undecodable.is_empty() {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(2)
-    })
+    Ok(Exit::failure_if(!s.undecodable.is_empty()))
 }

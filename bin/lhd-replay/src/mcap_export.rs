@@ -29,7 +29,8 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 use lcm_codec::Message;
-use lcm_log::{Event, LogItem, LogReader};
+use lcm_log::Event;
+use lhd_app::log_input::LogInput;
 use lhd_geometry::Obb;
 use lhd_geometry::truck::TruckModel;
 use lhd_kinematics::{Inclinations, MachineConfig, WorkingDevice};
@@ -380,16 +381,13 @@ pub fn export(
         channels: BTreeMap::new(),
         summary: Summary::default(),
     };
-    let mut reader = LogReader::open(log)?;
-    while let Some(item) = reader.next_item()? {
-        match item {
-            LogItem::Event(e) if re.is_match(&e.channel) => {
-                event(&mut w, scene, &e).with_context(|| format!("writing {}", out.display()))?
-            }
-            LogItem::Event(_) => {}
-            LogItem::Skipped(s) => eprintln!("{}", crate::report_skip(log, &s)),
+    let mut input = LogInput::open(log)?;
+    while let Some(e) = input.next_event()? {
+        if re.is_match(&e.channel) {
+            event(&mut w, scene, &e).with_context(|| format!("writing {}", out.display()))?
         }
     }
+    input.finish()?;
     w.mcap
         .finish()
         .with_context(|| format!("finishing {}", out.display()))?;

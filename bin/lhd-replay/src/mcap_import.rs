@@ -7,9 +7,9 @@
 //! left out. The bag is read into memory (split very long recordings with `ros2 bag`); a bag
 //! cut off mid-recording is imported up to its last readable message and says so.
 
+use lhd_app::exit::{Exit, UsageContext};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use lcm_codec::Message;
@@ -300,9 +300,11 @@ pub fn import(bag: &[u8], cfg: &ImportConfig, out: &Path, overwrite: bool) -> Re
     Ok(s)
 }
 
-pub fn run(a: ImportArgs) -> Result<ExitCode> {
+pub fn run(a: ImportArgs) -> Result<Exit> {
     let (cfg, _): (ImportConfig, PathBuf) = a.common.load_config("ros2-import.toml")?;
-    let bag = std::fs::read(&a.bag).with_context(|| format!("cannot read {}", a.bag.display()))?;
+    let bag = std::fs::read(&a.bag)
+        .with_context(|| format!("cannot read {}", a.bag.display()))
+        .usage()?;
     let s = import(&bag, &cfg, &a.out, a.overwrite)
         .with_context(|| format!("importing {}", a.bag.display()))?;
     println!(
@@ -323,13 +325,10 @@ pub fn run(a: ImportArgs) -> Result<ExitCode> {
         println!("the bag is damaged and was read up to: {e}");
     }
     println!("wrote {}", a.out.display());
-    Ok(
-        if s.undecodable.is_empty() && s.damaged.is_none() && s.clouds > 0 {
-            ExitCode::SUCCESS
-        } else {
-            ExitCode::from(2)
-        },
-    )
+    // A damaged bag or messages that could not be read are a failure of the import (1).
+    Ok(Exit::failure_if(
+        !s.undecodable.is_empty() || s.damaged.is_some() || s.clouds == 0,
+    ))
 }
 
 #[cfg(test)]
