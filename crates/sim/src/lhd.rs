@@ -28,6 +28,11 @@ pub struct MachineState {
     pub q1: f64,
     /// Bucket joint angle, rad.
     pub q2: f64,
+    /// Height of the base origin above the world's z = 0, m (the floor under it on a graded
+    /// drift; 0 on the level floor).
+    pub z: f64,
+    /// Articulation angle, rad: the front frame turned left relative to the rear frame.
+    pub articulation: f64,
 }
 
 /// `Rz(yaw) * Ry(-pitch) * Rx(roll)`: the attitude convention of ARCHITECTURE.md.
@@ -43,10 +48,10 @@ fn about_minus_y(angle: f64) -> UnitQuaternion<f64> {
 }
 
 impl MachineState {
-    /// `T_WB`: the base frame in the world. The base origin stays on the floor (z = 0).
+    /// `T_WB`: the base frame in the world (its origin on the floor, at height `z`).
     pub fn base_pose(&self) -> Isometry3<f64> {
         Isometry3::from_parts(
-            Translation3::new(self.x, self.y, 0.0),
+            Translation3::new(self.x, self.y, self.z),
             attitude(self.yaw, self.pitch, self.roll),
         )
     }

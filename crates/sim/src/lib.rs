@@ -20,9 +20,11 @@
 
 pub mod config;
 pub mod inclinometer;
+pub mod key;
 pub mod lhd;
 pub mod lidar;
 pub mod mesh;
+pub mod montecarlo;
 mod noise;
 pub mod scenario;
 pub mod scene;
@@ -32,8 +34,10 @@ pub mod truth;
 
 pub use config::SimConfig;
 pub use inclinometer::InclinationSample;
+pub use key::KeyPath;
 pub use lhd::MachineState;
 pub use lidar::{Frame, Hit};
+pub use montecarlo::{RunSpec, SweepLevel};
 pub use scenario::{Scenario, ScenarioFile, WorldState};
 pub use simulation::{Simulation, Timeline, Truth, quaternion_wxyz};
 pub use truth::Clearance;
@@ -50,6 +54,45 @@ pub enum SimError {
     /// A mesh could not be built.
     #[error("mesh construction failed: {0}")]
     Mesh(String),
+    /// A configuration value out of its physical range, or inconsistent with another: names the
+    /// key (in `config/sim.toml`'s terms, after overrides) so a program can name its file and line.
+    #[error("invalid simulator configuration: {key}: {message}")]
+    ConfigValue {
+        /// The key, e.g. `scene.blocky.step_height`.
+        key: KeyPath,
+        /// What is wrong.
+        message: String,
+    },
+    /// A scenario value out of range: names the key in the scenario file.
+    #[error("invalid scenario {scenario}: {key}: {message}")]
+    ScenarioValue {
+        /// The scenario's name.
+        scenario: String,
+        /// The key, e.g. `keyframes[3].truck_z`.
+        key: KeyPath,
+        /// What is wrong.
+        message: String,
+    },
+    /// A Monte Carlo generator file is malformed: names the key in the file.
+    #[error("invalid Monte Carlo file: {key}: {message}")]
+    Generator {
+        /// The key, e.g. `vars.offset` or `sim."scene.roughness"`.
+        key: KeyPath,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+impl SimError {
+    /// The key a value error names, if it names one.
+    pub fn key(&self) -> Option<&KeyPath> {
+        match self {
+            SimError::ConfigValue { key, .. }
+            | SimError::ScenarioValue { key, .. }
+            | SimError::Generator { key, .. } => Some(key),
+            _ => None,
+        }
+    }
 }
 
 /// The shipped default configuration, for unit tests.
