@@ -26,6 +26,9 @@ pub struct SimConfig {
     /// only carries them, so that one file describes a simulated run.
     #[serde(default)]
     pub publishers: Option<PublishersConfig>,
+    /// The truck pose's publisher: delay and error (absent: exact and immediate).
+    #[serde(default)]
+    pub truck_pose_source: Option<TruckPoseSourceConfig>,
 }
 
 /// How the publisher programs stream the simulation (the library does not use these).
@@ -107,6 +110,127 @@ pub struct SceneConfig {
     pub pile: PileConfig,
     /// Where the truck is parked unless a scenario moves it.
     pub truck_pose: PlanarPose,
+    /// Floor grade along the drift: rise per metre of station (0.1 = 10 % uphill towards +x).
+    #[serde(default)]
+    pub grade: f64,
+    /// Cross-fall: rise per metre towards the drift's left (+y) side.
+    #[serde(default)]
+    pub cross_fall: f64,
+    /// A bend of the drift (absent: straight along +x).
+    #[serde(default)]
+    pub bend: Option<BendConfig>,
+    /// A narrower section of the drift (absent: none).
+    #[serde(default)]
+    pub narrowing: Option<NarrowingConfig>,
+    /// Blocky overbreak of blasted rock on the walls and roof (absent: none).
+    #[serde(default)]
+    pub blocky: Option<BlockyConfig>,
+    /// Stretches of smooth shotcrete (absent: none).
+    #[serde(default)]
+    pub shotcrete: Option<ShotcreteConfig>,
+    /// Rock pillars standing in the drift or the bay.
+    #[serde(default)]
+    pub pillars: Vec<PillarConfig>,
+    /// More ore piles besides `pile`.
+    #[serde(default)]
+    pub piles: Vec<PileConfig>,
+}
+
+/// A circular bend of the drift's centre line.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BendConfig {
+    /// Station (distance along the centre line from x = 0) where the bend starts, m.
+    pub start: f64,
+    /// Length of the curved part along the centre line, m.
+    pub length: f64,
+    /// Curvature, 1/m (1 / radius), positive turning left.
+    pub curvature: f64,
+}
+
+/// A section where the drift is narrower (smoothstep blends at both ends).
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct NarrowingConfig {
+    /// Station where the narrow section's full width starts, m.
+    pub start: f64,
+    /// Length of the narrow section, m.
+    pub length: f64,
+    /// Its width, m.
+    pub width: f64,
+    /// Length of each blend, m.
+    pub transition: f64,
+}
+
+/// Blasted rock: the walls and roof broken into blocks (facets) whose surfaces step against each
+/// other.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BlockyConfig {
+    /// Largest step between two neighbouring blocks, m: each block's face is offset from the
+    /// nominal surface by a value uniform in [-step/2, +step/2].
+    pub step_height: f64,
+    /// Mean block size along the surface, m (blocks are 0.6 to 1.4 times this).
+    pub block_size: f64,
+    /// Largest slope of a block's face against the nominal surface (0 = faces parallel to it).
+    #[serde(default)]
+    pub facet_slope: f64,
+    /// Blocks on the roof too (otherwise only on the walls).
+    #[serde(default = "yes")]
+    pub roof: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// Stretches of the drift sprayed with shotcrete: the blocks gone, the roughness reduced.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ShotcreteConfig {
+    /// Station ranges `[from, to]`, m.
+    pub zones: Vec<[f64; 2]>,
+    /// Roughness amplitude of the sprayed surface, m.
+    pub roughness: f64,
+    /// Length of the blend from rock to shotcrete at each end of a zone, m.
+    pub blend: f64,
+}
+
+/// A rock pillar: a rounded box from the floor into the roof.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PillarConfig {
+    /// Centre, world x, m.
+    pub x: f64,
+    /// Centre, world y, m.
+    pub y: f64,
+    /// Half length along its own x, m.
+    pub half_length: f64,
+    /// Half width along its own y, m.
+    pub half_width: f64,
+    /// Heading of its x axis, rad.
+    #[serde(default)]
+    pub yaw: f64,
+    /// Roughness amplitude of its faces, m.
+    #[serde(default)]
+    pub roughness: f64,
+}
+
+/// Shape of an ore pile's surface over its elliptical footprint.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum PileShape {
+    /// A rounded mound, `(1 - r^2)^0.7` (the default).
+    #[default]
+    Mound,
+    /// A cone at the angle of repose, `1 - r`.
+    Cone,
+    /// A ridge along x (a windrow), falling linearly across y.
+    Ridge,
+    /// A flattened mound with a plateau, `min(1, 2 (1 - r^2))`.
+    Plateau,
+    /// A slope against a face: full height at the footprint's -x edge, falling to +x.
+    Face,
 }
 
 /// A mound of broken ore on the floor.
@@ -125,6 +249,9 @@ pub struct PileConfig {
     pub height: f64,
     /// Roughness amplitude of the pile's surface, m.
     pub roughness: f64,
+    /// Shape of its surface.
+    #[serde(default)]
+    pub shape: PileShape,
 }
 
 /// A pose on the floor: position (x, y) and heading about z.
@@ -179,6 +306,18 @@ pub struct LhdConfig {
     pub q1_range: [f64; 2],
     /// Joint limits of the bucket, rad.
     pub q2_range: [f64; 2],
+    /// The articulation joint (vertical axis) in `B`, (x, y), m; absent: at the front frame's
+    /// rear end on the centre line (`front_frame.min[0]`, 0).
+    #[serde(default)]
+    pub articulation_joint: Option<[f64; 2]>,
+}
+
+impl LhdConfig {
+    /// The articulation joint in `B`, (x, y), m.
+    pub fn joint(&self) -> [f64; 2] {
+        self.articulation_joint
+            .unwrap_or([self.front_frame.min[0], 0.0])
+    }
 }
 
 /// One named box of the truck, in the truck frame `T`.
@@ -197,8 +336,94 @@ pub struct TruckPartConfig {
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct TruckConfig {
-    /// Its parts as boxes in `T`.
+    /// Its parts as boxes in `T`: the nominal truck (the one the detectors' `machine.toml`
+    /// describes when the two files agree).
     pub parts: Vec<TruckPartConfig>,
+    /// How the world's truck differs from those nominal parts (absent: it does not).
+    #[serde(default)]
+    pub variation: Option<TruckVariation>,
+    /// Ore heaped in the bed (absent: empty).
+    #[serde(default)]
+    pub payload: Option<PayloadConfig>,
+}
+
+/// The world's truck against its nominal parts: another model, payload on the springs,
+/// spillage under the wheels. Parts are found by name (`floor`, `left_wall`, `right_wall`,
+/// `front_wall`, `tail`); every other part only moves with `raise` and `scale`.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TruckVariation {
+    /// Every part raised by this much, m.
+    #[serde(default)]
+    pub raise: f64,
+    /// Every part scaled about the truck frame's origin by these factors (x, y, z).
+    #[serde(default = "unit_scale")]
+    pub scale: [f64; 3],
+    /// The bed's side walls moved outwards (left +y, right -y), m.
+    #[serde(default)]
+    pub side_walls_out: f64,
+    /// The bed's front wall moved towards the cab (+x), m.
+    #[serde(default)]
+    pub front_wall_shift: f64,
+    /// The tail moved towards the cab (+x), m.
+    #[serde(default)]
+    pub tail_shift: f64,
+    /// The tops of the bed's walls (side, front and tail) raised by this much, m.
+    #[serde(default)]
+    pub wall_height: f64,
+}
+
+fn unit_scale() -> [f64; 3] {
+    [1.0, 1.0, 1.0]
+}
+
+/// A heap of ore in the truck's bed, between its walls.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PayloadConfig {
+    /// Height of the level fill against the walls, above the bed floor, m.
+    pub fill: f64,
+    /// Height of the heap's peak above the fill, m.
+    pub heap: f64,
+    /// Roughness amplitude of the heap's surface, m.
+    #[serde(default)]
+    pub roughness: f64,
+}
+
+/// What publishes the truck's pose (`TRUCK_POSE`): its delay and its error.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TruckPoseSourceConfig {
+    /// The pose published at `t` describes the truck (relative to the LHD) at `t - delay`, s.
+    #[serde(default)]
+    pub delay_s: f64,
+    /// Whether the stamp names the instant the pose describes (`measured`, `t - delay`) or the
+    /// instant it is published (`published`, `t`: a delay the detector cannot see).
+    #[serde(default)]
+    pub stamp: PoseStamp,
+    /// Standard deviation of the white position error on each axis, m.
+    #[serde(default)]
+    pub position_noise: f64,
+    /// Standard deviation of the white heading error, rad.
+    #[serde(default)]
+    pub yaw_noise: f64,
+    /// Constant position error (x, y, z in the truck frame `T`), m.
+    #[serde(default)]
+    pub position_bias: [f64; 3],
+    /// Constant heading error, rad.
+    #[serde(default)]
+    pub yaw_bias: f64,
+}
+
+/// Which instant a published truck pose is stamped with.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum PoseStamp {
+    /// The instant the pose describes.
+    #[default]
+    Measured,
+    /// The instant it is published.
+    Published,
 }
 
 /// The LiDAR model.

@@ -61,8 +61,14 @@ impl MachineState {
 #[derive(Clone)]
 pub struct LhdModel {
     config: LhdConfig,
-    /// Front and rear frames, in `B`.
+    /// Front and rear frames, in `B` (at zero articulation).
     pub chassis: TriMesh,
+    /// The front frame alone, in `B`.
+    pub front_frame: TriMesh,
+    /// The rear frame alone, in the rear frame's reference (`B` at zero articulation).
+    pub rear_frame: TriMesh,
+    /// The front and rear frames' convex boxes (in `B` and the rear reference), for distances.
+    pub frame_parts: [ConvexPart; 2],
     /// The two boom arms, in the boom frame (origin at the pivot, x along the boom line).
     pub boom: TriMesh,
     /// Bucket and teeth, in `K`.
@@ -84,13 +90,24 @@ impl LhdModel {
     pub fn new(config: &LhdConfig) -> Result<Self, SimError> {
         let id = Isometry3::identity();
         let mut chassis = MeshBuilder::default();
+        let mut single = Vec::with_capacity(2);
+        let mut frame_parts = Vec::with_capacity(2);
         for (b, what) in [
             (&config.front_frame, "front frame"),
             (&config.rear_frame, "rear frame"),
         ] {
             let p = ConvexPart::cuboid(b, what)?;
             chassis.append(&p.vertices, &p.indices, &id);
+            let mut one = MeshBuilder::default();
+            one.append(&p.vertices, &p.indices, &id);
+            single.push(one.build(what, false)?);
+            frame_parts.push(p);
         }
+        let rear_frame = single.pop().expect("two frames");
+        let front_frame = single.pop().expect("two frames");
+        let [front_part, rear_part]: [ConvexPart; 2] = frame_parts
+            .try_into()
+            .map_err(|_| SimError::Mesh("chassis".into()))?;
         let mut boom = MeshBuilder::default();
         let (hw, ht) = (config.boom_arm_width / 2.0, config.boom_arm_thickness / 2.0);
         for side in [-1.0, 1.0] {
@@ -131,6 +148,9 @@ impl LhdModel {
         Ok(Self {
             config: config.clone(),
             chassis: chassis.build("chassis", false)?,
+            front_frame,
+            rear_frame,
+            frame_parts: [front_part, rear_part],
             boom: boom.build("boom", false)?,
             bucket: bucket.build("bucket", false)?,
             bucket_parts: vec![shell, teeth],
@@ -165,14 +185,40 @@ impl LhdModel {
         self.bucket_in_base(q1, q2) * Point3::new(t[0], t[1], t[2])
     }
 
+    /// The rear frame's reference in `B` for an articulation angle: turned by `-articulation`
+    /// about the vertical axis through the joint.
+    pub fn rear_in_base(&self, articulation: f64) -> Isometry3<f64> {
+        if articulation == 0.0 {
+            return Isometry3::identity();
+        }
+        let [jx, jy] = self.config.joint();
+        let j = Translation3::new(jx, jy, 0.0);
+        j * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -articulation) * j.inverse()
+    }
+
     /// Poses of chassis, boom and bucket in the world for a machine state.
     pub fn poses(&self, s: &MachineState) -> LhdPoses {
         let base = s.base_pose();
         LhdPoses {
             base,
+            rear: base * self.rear_in_base(s.articulation),
             boom: base * self.boom_in_base(s.q1),
             bucket: base * self.bucket_in_base(s.q1, s.q2),
         }
+    }
+
+    /// The base pose (x, y, yaw of `B`) of a machine whose REAR frame stands at (x, y, yaw), for
+    /// an articulation angle: `B = R * T(j) * Rz(articulation) * T(-j)` in the plane.
+    pub fn front_from_rear(&self, x: f64, y: f64, yaw: f64, articulation: f64) -> (f64, f64, f64) {
+        if articulation == 0.0 {
+            return (x, y, yaw);
+        }
+        let [jx, jy] = self.config.joint();
+        let yb = yaw + articulation;
+        let rot = |a: f64| (jx * a.cos() - jy * a.sin(), jx * a.sin() + jy * a.cos());
+        let (ax, ay) = rot(yaw);
+        let (bx, by) = rot(yb);
+        (x + ax - bx, y + ay - by, yb)
     }
 }
 
@@ -181,6 +227,8 @@ impl LhdModel {
 pub struct LhdPoses {
     /// `T_WB`.
     pub base: Isometry3<f64>,
+    /// The rear frame's reference in `W` (`T_WB` at zero articulation).
+    pub rear: Isometry3<f64>,
     /// Boom frame in `W`.
     pub boom: Isometry3<f64>,
     /// `T_WK`.
@@ -221,6 +269,57 @@ mod tests {
         close(h.z, 1.9 + 3.2 * q1.sin(), 1e-12);
         // q2 > 0 curls: the tip rises relative to the boom.
         assert!(m.tooth_tip_in_base(0.0, 0.3).z > t.z);
+    }
+
+    #[test]
+    fn articulation_turns_one_frame_about_the_joint() {
+        let m = LhdModel::new(&test_config().lhd).unwrap();
+        let [jx, jy] = m.config().joint();
+        let s = MachineState {
+            x: 3.0,
+            y: 1.0,
+            yaw: 0.4,
+            articulation: 0.3,
+            ..Default::default()
+        };
+        let p = m.poses(&s);
+        // The joint is where both frames put it; the rear frame is turned by -0.3 relative to B.
+        let j = Point3::new(jx, jy, 0.0);
+        assert!((p.base * j - p.rear * j).norm() < 1e-12);
+        let rel = (p.base.inverse() * p.rear).rotation.euler_angles().2;
+        close(rel, -0.3, 1e-12);
+        // Placed by its rear frame, the machine's front frame swings about the joint.
+        let (x, y, yaw) = m.front_from_rear(3.0, 1.0, 0.4, 0.3);
+        close(yaw, 0.7, 1e-12);
+        let front = MachineState {
+            x,
+            y,
+            yaw,
+            articulation: 0.3,
+            ..Default::default()
+        };
+        let q = m.poses(&front);
+        let rear_given = MachineState {
+            x: 3.0,
+            y: 1.0,
+            yaw: 0.4,
+            ..Default::default()
+        }
+        .base_pose();
+        assert!((q.rear.translation.vector - rear_given.translation.vector).norm() < 1e-12);
+        assert!(q.rear.rotation.angle_to(&rear_given.rotation) < 1e-12);
+        // The bucket moved: 0.3 rad about a joint ~6 m behind the hinge.
+        let tip = |p: &LhdPoses| p.bucket * Point3::new(1.75, 0.0, -0.35);
+        assert!((tip(&q) - tip(&m.poses(&rear_given_state()))).norm() > 1.5);
+    }
+
+    fn rear_given_state() -> MachineState {
+        MachineState {
+            x: 3.0,
+            y: 1.0,
+            yaw: 0.4,
+            ..Default::default()
+        }
     }
 
     #[test]

@@ -1,14 +1,25 @@
-//! The static mine: a rough drift along +x with an arched roof, a wider and higher loading bay,
-//! end faces, and an ore pile, as parry triangle meshes in the world frame `W`.
+//! The static mine: a rough drift with an arched roof along a centre line (straight along +x, or
+//! bending), a wider and higher loading bay, optionally a narrower section, end faces, ore piles
+//! and rock pillars, as parry triangle meshes in the world frame `W`. The floor may rise along
+//! the drift (grade) and across it (cross-fall); the walls and roof may be blocky blasted rock or
+//! smooth shotcrete.
+
+use std::sync::OnceLock;
 
 use nalgebra::Point3;
 use parry3d_f64::query::PointQueryWithLocation;
 use parry3d_f64::shape::TriMesh;
 
 use crate::SimError;
-use crate::config::{PileConfig, SceneConfig};
+use crate::config::SceneConfig;
 use crate::mesh::MeshBuilder;
 use crate::noise::{hash, rock_noise};
+
+mod axis;
+mod rock;
+mod solids;
+
+pub use axis::{Axis, Station, Terrain};
 
 /// The drift's nominal cross-section at one x (before roughness).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -52,6 +63,49 @@ pub enum TunnelPart {
     EndFace,
     /// The ore pile.
     Pile,
+    /// A rock pillar.
+    Pillar,
+}
+
+/// The classes of what the bucket can meet, as the truth reports them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Class {
+    /// Drift and bay walls, end faces and pillars.
+    Walls,
+    /// The roof (back).
+    Roof,
+    /// The floor.
+    Floor,
+    /// Ore piles.
+    Pile,
+    /// The truck (its boxes and its payload).
+    Truck,
+    /// The LHD itself (its front and rear frames).
+    Machine,
+}
+
+impl Class {
+    /// Every class, in report order.
+    pub const ALL: [Class; 6] = [
+        Class::Walls,
+        Class::Roof,
+        Class::Floor,
+        Class::Pile,
+        Class::Truck,
+        Class::Machine,
+    ];
+
+    /// Lower-case name, as in configuration files and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Class::Walls => "walls",
+            Class::Roof => "roof",
+            Class::Floor => "floor",
+            Class::Pile => "pile",
+            Class::Truck => "truck",
+            Class::Machine => "machine",
+        }
+    }
 }
 
 impl TunnelPart {
@@ -64,6 +118,20 @@ impl TunnelPart {
             TunnelPart::Roof => "roof",
             TunnelPart::EndFace => "end_face",
             TunnelPart::Pile => "pile",
+            TunnelPart::Pillar => "pillar",
+        }
+    }
+
+    /// The truth class of this surface.
+    pub fn class(self) -> Class {
+        match self {
+            TunnelPart::Floor => Class::Floor,
+            TunnelPart::Roof => Class::Roof,
+            TunnelPart::Pile => Class::Pile,
+            TunnelPart::LeftWall
+            | TunnelPart::RightWall
+            | TunnelPart::EndFace
+            | TunnelPart::Pillar => Class::Walls,
         }
     }
 }
@@ -72,11 +140,41 @@ impl TunnelPart {
 #[derive(Clone)]
 pub struct Scene {
     config: SceneConfig,
+    axis: Axis,
+    terrain: Terrain,
     /// Drift and bay surface with end faces, closed; normals point into the open space, so a point
     /// "inside" this mesh (parry's pseudo-normal test) is inside the rock.
     pub tunnel: TriMesh,
-    /// Ore pile, closed; normals point out of the pile.
+    /// The surface each tunnel triangle belongs to.
+    tunnel_parts: Vec<TunnelPart>,
+    /// Ore piles, closed; normals point out of the piles.
     pub pile: TriMesh,
+    /// Rock pillars, closed, normals out of the rock (`None` without pillars).
+    pub pillars: Option<TriMesh>,
+    /// The tunnel's triangles split by class, built on first use (for the truth by class).
+    by_class: OnceLock<ClassMeshes>,
+}
+
+/// The tunnel's surfaces by class, as separate (open) meshes.
+#[derive(Clone)]
+pub struct ClassMeshes {
+    /// Walls and end faces.
+    pub walls: Option<TriMesh>,
+    /// The roof.
+    pub roof: Option<TriMesh>,
+    /// The floor.
+    pub floor: Option<TriMesh>,
+}
+
+impl std::fmt::Debug for ClassMeshes {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let n = |m: &Option<TriMesh>| m.as_ref().map_or(0, |m| m.num_triangles());
+        f.debug_struct("ClassMeshes")
+            .field("walls", &n(&self.walls))
+            .field("roof", &n(&self.roof))
+            .field("floor", &n(&self.floor))
+            .finish()
+    }
 }
 
 impl std::fmt::Debug for Scene {
@@ -84,6 +182,10 @@ impl std::fmt::Debug for Scene {
         f.debug_struct("Scene")
             .field("tunnel_triangles", &self.tunnel.num_triangles())
             .field("pile_triangles", &self.pile.num_triangles())
+            .field(
+                "pillar_triangles",
+                &self.pillars.as_ref().map_or(0, |p| p.num_triangles()),
+            )
             .finish()
     }
 }
@@ -110,12 +212,49 @@ impl Ring {
 impl Scene {
     /// Builds the meshes (a few hundred thousand triangles at the default 0.15 m spacing).
     pub fn new(config: &SceneConfig) -> Result<Self, SimError> {
-        let tunnel = build_tunnel(config)?;
-        let pile = build_pile(&config.pile, config.seed, config.mesh_spacing)?;
+        let axis = Axis::new(config);
+        let terrain = Terrain::new(config);
+        let (tunnel, tunnel_parts) = build_tunnel(config, &axis, &terrain)?;
+        let mut piles = MeshBuilder::default();
+        for (i, p) in std::iter::once(&config.pile)
+            .chain(&config.piles)
+            .enumerate()
+        {
+            solids::append_pile(
+                &mut piles,
+                p,
+                solids::pile_seed(config.seed, i),
+                config.mesh_spacing,
+                &terrain,
+            );
+        }
+        let pile = piles.build("pile", true)?;
+        let pillars = if config.pillars.is_empty() {
+            None
+        } else {
+            let top = config.crown_height.max(config.bay_crown_height) + 1.0;
+            let mut mb = MeshBuilder::default();
+            for (i, p) in config.pillars.iter().enumerate() {
+                solids::append_pillar(
+                    &mut mb,
+                    p,
+                    hash(&[config.seed, 5, i as u64]),
+                    config.mesh_spacing,
+                    (-0.3, top),
+                    &terrain,
+                );
+            }
+            Some(mb.build("pillars", true)?)
+        };
         Ok(Self {
             config: config.clone(),
+            axis,
+            terrain,
             tunnel,
+            tunnel_parts,
             pile,
+            pillars,
+            by_class: OnceLock::new(),
         })
     }
 
@@ -124,18 +263,67 @@ impl Scene {
         &self.config
     }
 
-    /// Nominal cross-section at `x` (drift, bay, or a blend in the transitions).
-    pub fn section(&self, x: f64) -> Section {
-        section_at(&self.config, x)
+    /// The drift's centre line.
+    pub fn axis(&self) -> &Axis {
+        &self.axis
     }
 
-    /// Signed distance of a world point to the rock (walls, roof, floor, end faces): positive in
-    /// the open space, negative inside the rock.
+    /// The floor's plane (grade and cross-fall).
+    pub fn terrain(&self) -> &Terrain {
+        &self.terrain
+    }
+
+    /// Nominal cross-section at station `s` (drift, bay, narrowing, or a blend in the
+    /// transitions); the station is x along a straight drift.
+    pub fn section(&self, s: f64) -> Section {
+        section_at(&self.config, s)
+    }
+
+    /// The surface tunnel triangle `i` belongs to.
+    pub fn tunnel_part(&self, triangle: u32) -> TunnelPart {
+        self.tunnel_parts[triangle as usize]
+    }
+
+    /// The tunnel's surfaces split by class (built on the first call).
+    pub fn class_meshes(&self) -> &ClassMeshes {
+        self.by_class.get_or_init(|| {
+            let mut parts = [
+                MeshBuilder::default(),
+                MeshBuilder::default(),
+                MeshBuilder::default(),
+            ];
+            let v = self.tunnel.vertices();
+            for (t, part) in self.tunnel.indices().iter().zip(&self.tunnel_parts) {
+                let k = match part.class() {
+                    Class::Roof => 1,
+                    Class::Floor => 2,
+                    _ => 0,
+                };
+                let mb = &mut parts[k];
+                let base = mb.vertices.len() as u32;
+                mb.vertices.extend(t.iter().map(|&i| v[i as usize]));
+                mb.indices.push([base, base + 1, base + 2]);
+            }
+            let [walls, roof, floor] = parts.map(|mb| {
+                (!mb.indices.is_empty())
+                    .then(|| mb.build("class", false).ok())
+                    .flatten()
+            });
+            ClassMeshes { walls, roof, floor }
+        })
+    }
+
+    /// Signed distance of a world point to the rock (walls, roof, floor, end faces, pillars):
+    /// positive in the open space, negative inside the rock.
     pub fn signed_distance_to_rock(&self, p: &Point3<f64>) -> f64 {
-        signed_projection(&self.tunnel, p).0
+        let d = signed_projection(&self.tunnel, p).0;
+        match &self.pillars {
+            Some(m) => d.min(signed_projection(m, p).0),
+            None => d,
+        }
     }
 
-    /// Signed distance of a world point to the ore pile: negative inside the pile.
+    /// Signed distance of a world point to the ore piles: negative inside a pile.
     pub fn signed_distance_to_pile(&self, p: &Point3<f64>) -> f64 {
         signed_projection(&self.pile, p).0
     }
@@ -143,16 +331,25 @@ impl Scene {
     /// Names the tunnel surface that a point on (or near) the tunnel mesh belongs to.
     pub fn classify(&self, p: &Point3<f64>) -> TunnelPart {
         let c = &self.config;
-        let tol = c.mesh_spacing + c.roughness;
-        if p.x <= c.x_min + tol || p.x >= c.x_max - tol {
+        let (x, y, z) = if self.axis.is_straight() && self.terrain.is_level() {
+            (p.x, p.y, p.z)
+        } else {
+            let (s, lat) = self.axis.project(p.x, p.y);
+            (s, lat, p.z - self.terrain.height_at_station(s, lat))
+        };
+        let blocks = c
+            .blocky
+            .map_or(0.0, |b| b.step_height / 2.0 + b.facet_slope * b.block_size);
+        let tol = c.mesh_spacing + c.roughness + blocks;
+        if x <= c.x_min + tol || x >= c.x_max - tol {
             return TunnelPart::EndFace;
         }
-        if p.z <= c.floor_roughness + 0.05 {
+        if z <= c.floor_roughness + 0.05 {
             return TunnelPart::Floor;
         }
-        let s = self.section(p.x);
-        if p.z <= s.wall_height {
-            if p.y >= 0.0 {
+        let s = self.section(x);
+        if z <= s.wall_height {
+            if y >= 0.0 {
                 TunnelPart::LeftWall
             } else {
                 TunnelPart::RightWall
@@ -180,11 +377,17 @@ fn section_at(c: &SceneConfig, x: f64) -> Section {
                 x,
             ));
     let lerp = |a: f64, b2: f64| a + (b2 - a) * b;
-    Section {
+    let mut s = Section {
         width: lerp(c.drift_width, c.bay_width),
         wall_height: lerp(c.wall_height, c.bay_wall_height),
         crown_height: lerp(c.crown_height, c.bay_crown_height),
+    };
+    if let Some(n) = &c.narrowing {
+        let w = smoothstep(n.start - n.transition, n.start, x)
+            * (1.0 - smoothstep(n.start + n.length, n.start + n.length + n.transition, x));
+        s.width += (n.width - s.width) * w;
     }
+    s
 }
 
 fn ring_layout(c: &SceneConfig) -> Ring {
@@ -233,12 +436,25 @@ fn ring_points(s: &Section, ring: &Ring) -> Vec<(f64, f64, f64, f64, u8)> {
     out
 }
 
-fn build_tunnel(c: &SceneConfig) -> Result<TriMesh, SimError> {
+fn build_tunnel(
+    c: &SceneConfig,
+    axis: &Axis,
+    terrain: &Terrain,
+) -> Result<(TriMesh, Vec<TunnelPart>), SimError> {
     let ring = ring_layout(c);
     let m = ring.len();
     let nx = ((c.x_max - c.x_min) / c.mesh_spacing).ceil().max(2.0) as usize;
-    let wall_seed = hash(&[c.seed, 1]);
+    let rock = rock::Rock::new(c);
     let floor_seed = hash(&[c.seed, 2]);
+    let plain = axis.is_straight() && terrain.is_level();
+    let place = |s: f64, lat: f64, z: f64| {
+        if plain {
+            Point3::new(s, lat, z)
+        } else {
+            let w = axis.to_world(s, lat);
+            Point3::new(w.x, w.y, z + terrain.height_at_station(s, lat))
+        }
+    };
     let mut mb = MeshBuilder::default();
     mb.vertices.reserve((nx + 1) * m + 2);
     for i in 0..=nx {
@@ -255,13 +471,26 @@ fn build_tunnel(c: &SceneConfig) -> Result<TriMesh, SimError> {
             prev = Some((y, z));
             let d = match seg {
                 0 => c.floor_roughness * rock_noise(floor_seed, c.roughness_wavelength, x, y),
-                _ => c.roughness * rock_noise(wall_seed, c.roughness_wavelength, x, arc),
+                _ => rock.displacement(x, arc, seg == 2),
             };
             // Outward (into rock) displacement by |noise|-shifted amplitude: the mean surface stays
             // on the nominal section, peaks reach +-amplitude.
-            mb.vertices.push(Point3::new(x, y + ny * d, z + nz * d));
+            mb.vertices.push(place(x, y + ny * d, z + nz * d));
         }
     }
+    // The surface of each ring point's quad: floor, left wall, roof, right wall (ring order).
+    let part_of = |j: usize| {
+        if j < ring.floor {
+            TunnelPart::Floor
+        } else if j < ring.floor + ring.wall {
+            TunnelPart::LeftWall
+        } else if j < ring.floor + ring.wall + ring.arch {
+            TunnelPart::Roof
+        } else {
+            TunnelPart::RightWall
+        }
+    };
+    let mut parts = Vec::with_capacity(2 * nx * m + 2 * m);
     for i in 0..nx {
         for j in 0..m {
             let a = (i * m + j) as u32;
@@ -270,87 +499,24 @@ fn build_tunnel(c: &SceneConfig) -> Result<TriMesh, SimError> {
             let d = (i * m + (j + 1) % m) as u32;
             mb.indices.push([a, b, cc]);
             mb.indices.push([a, cc, d]);
+            parts.push(part_of(j));
+            parts.push(part_of(j));
         }
     }
     // End faces: fans around a centre point; normals point into the drift.
     for (i, x, flip) in [(0usize, c.x_min, false), (nx, c.x_max, true)] {
         let s = section_at(c, x);
         let centre = mb.vertices.len() as u32;
-        mb.vertices.push(Point3::new(x, 0.0, s.crown_height / 2.0));
+        mb.vertices.push(place(x, 0.0, s.crown_height / 2.0));
         for j in 0..m {
             let p = (i * m + j) as u32;
             let q = (i * m + (j + 1) % m) as u32;
             mb.indices
                 .push(if flip { [centre, q, p] } else { [centre, p, q] });
+            parts.push(TunnelPart::EndFace);
         }
     }
-    mb.build("tunnel", true)
-}
-
-fn build_pile(p: &PileConfig, seed: u64, spacing: f64) -> Result<TriMesh, SimError> {
-    let nx = ((2.0 * p.half_length / spacing).ceil() as usize).max(4);
-    let ny = ((2.0 * p.half_width / spacing).ceil() as usize).max(4);
-    let pile_seed = hash(&[seed, 3]);
-    let bottom = -0.1;
-    let mut mb = MeshBuilder::default();
-    let idx =
-        |i: usize, j: usize, layer: usize| (layer * (nx + 1) * (ny + 1) + i * (ny + 1) + j) as u32;
-    for layer in 0..2 {
-        for i in 0..=nx {
-            for j in 0..=ny {
-                let u = -1.0 + 2.0 * i as f64 / nx as f64;
-                let v = -1.0 + 2.0 * j as f64 / ny as f64;
-                let x = p.x + u * p.half_length;
-                let y = p.y + v * p.half_width;
-                let z = if layer == 0 {
-                    let r2 = u * u + v * v;
-                    let shape = (1.0 - r2).max(0.0).powf(0.7);
-                    let bump =
-                        p.roughness * rock_noise(pile_seed, 0.8, x, y) * shape.min(0.2) * 5.0;
-                    (bottom + 0.05 + p.height * shape + bump).max(bottom + 0.05)
-                } else {
-                    bottom
-                };
-                mb.vertices.push(Point3::new(x, y, z));
-            }
-        }
-    }
-    for i in 0..nx {
-        for j in 0..ny {
-            // Top (normals up) and bottom (normals down).
-            mb.indices
-                .push([idx(i, j, 0), idx(i + 1, j, 0), idx(i + 1, j + 1, 0)]);
-            mb.indices
-                .push([idx(i, j, 0), idx(i + 1, j + 1, 0), idx(i, j + 1, 0)]);
-            mb.indices
-                .push([idx(i, j, 1), idx(i + 1, j + 1, 1), idx(i + 1, j, 1)]);
-            mb.indices
-                .push([idx(i, j, 1), idx(i, j + 1, 1), idx(i + 1, j + 1, 1)]);
-        }
-    }
-    // Sides: walk the boundary counter-clockwise seen from above.
-    let mut boundary = Vec::new();
-    for i in 0..nx {
-        boundary.push((i, 0));
-    }
-    for j in 0..ny {
-        boundary.push((nx, j));
-    }
-    for i in (1..=nx).rev() {
-        boundary.push((i, ny));
-    }
-    for j in (1..=ny).rev() {
-        boundary.push((0, j));
-    }
-    for k in 0..boundary.len() {
-        let (i0, j0) = boundary[k];
-        let (i1, j1) = boundary[(k + 1) % boundary.len()];
-        mb.indices
-            .push([idx(i0, j0, 1), idx(i1, j1, 1), idx(i1, j1, 0)]);
-        mb.indices
-            .push([idx(i0, j0, 1), idx(i1, j1, 0), idx(i0, j0, 0)]);
-    }
-    mb.build("pile", true)
+    Ok((mb.build("tunnel", true)?, parts))
 }
 
 #[cfg(test)]

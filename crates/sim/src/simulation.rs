@@ -9,11 +9,13 @@ use nalgebra::{Isometry3, Point3, UnitQuaternion};
 use crate::SimError;
 use crate::config::{PlanarPose, SimConfig};
 use crate::inclinometer::{self, InclinationSample};
+use crate::key::KeyPath;
 use crate::lhd::{LhdModel, LhdPoses, MachineState};
 use crate::lidar::{Frame, Hit, Lidar, Target};
-use crate::scenario::{Scenario, WorldState};
+use crate::noise::hash;
+use crate::scenario::{PoseFrame, Scenario, WorldState};
 use crate::scene::Scene;
-use crate::truck::{TruckModel, truck_pose};
+use crate::truck::{TruckModel, truck_pose_3d};
 use crate::truth::{self, Clearance};
 
 /// Ground truth at one instant.
@@ -56,10 +58,16 @@ impl Simulation {
         scenario.check_joint_limits(&config.lhd)?;
         let scene = Scene::new(&config.scene)?;
         let lhd = LhdModel::new(&config.lhd)?;
-        let truck = TruckModel::new(&config.truck)?;
+        let truck = TruckModel::new(&config.truck, hash(&[config.scene.seed, 6]))?;
+        check_truck_on_the_floor(&scenario, &truck)?;
         let mut lidar = Lidar::new(&config.lidar);
         // The front and rear frames move with the sensor: their returns are the same every scan.
-        lidar.attach_rigid(&lhd.chassis, Hit::Chassis);
+        // An articulating machine's rear frame does not: it is cast like the other bodies.
+        if scenario.articulates() {
+            lidar.attach_rigid(&lhd.front_frame, Hit::Chassis);
+        } else {
+            lidar.attach_rigid(&lhd.chassis, Hit::Chassis);
+        }
         Ok(Self {
             config,
             scenario,
@@ -111,14 +119,34 @@ impl Simulation {
         self.scenario.duration()
     }
 
-    /// Everything that moves, at scenario time `t`.
+    /// Everything that moves, at scenario time `t`: the scenario's keyframes, with the front
+    /// frame placed from the rear frame's pose when the scenario gives that (`pose_frame =
+    /// "rear"`), and on a graded floor the machine's and the truck's height, pitch and roll from
+    /// the terrain under them (the keyframes' pitch, roll and truck height are added to those).
     pub fn world_at(&self, t: f64) -> WorldState {
-        self.scenario.state_at(t)
+        let mut w = self.scenario.state_at(t);
+        let m = &mut w.machine;
+        if self.scenario.pose_frame() == PoseFrame::Rear {
+            (m.x, m.y, m.yaw) = self.lhd.front_from_rear(m.x, m.y, m.yaw, m.articulation);
+        }
+        let terrain = self.scene.terrain();
+        if !terrain.is_level() {
+            let (pitch, roll) = terrain.attitude(m.x, m.y, m.yaw);
+            m.z = terrain.height(m.x, m.y);
+            m.pitch += pitch;
+            m.roll += roll;
+            let tr = w.truck;
+            let (pitch, roll) = terrain.attitude(tr.x, tr.y, tr.yaw);
+            w.truck_attitude.z += terrain.height(tr.x, tr.y);
+            w.truck_attitude.pitch += pitch;
+            w.truck_attitude.roll += roll;
+        }
+        w
     }
 
     /// The machine's true state at `t`.
     pub fn state_at(&self, t: f64) -> MachineState {
-        self.scenario.state_at(t).machine
+        self.world_at(t).machine
     }
 
     /// World poses of the LHD's bodies at `t`.
@@ -128,13 +156,15 @@ impl Simulation {
 
     /// `T_WT` at `t`.
     pub fn truck_in_world(&self, t: f64) -> Isometry3<f64> {
-        truck_pose(&self.scenario.state_at(t).truck)
+        let w = self.world_at(t);
+        truck_pose_3d(&w.truck, &w.truck_attitude)
     }
 
-    /// `T_BT`: the truck in the LHD's base frame at `t` (what `TRUCK_POSE` carries).
+    /// `T_BT`: the truck in the LHD's base frame at `t` (the true pose; what `TRUCK_POSE`
+    /// carries from an exact source).
     pub fn truck_pose_in_base(&self, t: f64) -> Isometry3<f64> {
-        let w = self.scenario.state_at(t);
-        w.machine.base_pose().inverse() * truck_pose(&w.truck)
+        let w = self.world_at(t);
+        w.machine.base_pose().inverse() * truck_pose_3d(&w.truck, &w.truck_attitude)
     }
 
     /// `T_WL` at `t`.
@@ -156,7 +186,7 @@ impl Simulation {
     /// The scan at scenario time `t` with its noise drawn from `(seed, noise_key)`; a publisher
     /// that loops a scenario keys each scan by its wall-clock stamp so loops differ.
     pub fn lidar_frame_keyed(&self, t: f64, noise_key: i64) -> Frame {
-        let w = self.scenario.state_at(t);
+        let w = self.world_at(t);
         let poses = self.lhd.poses(&w.machine);
         self.lidar.scan(
             &(poses.base * self.lidar.mount()),
@@ -170,7 +200,7 @@ impl Simulation {
     /// Noise-free nearest hit (range, label) of every ray of the scan at `t`, row-major: what
     /// the surfaces alone return, before dust, dropouts, range noise and the range limits.
     pub fn lidar_exact(&self, t: f64) -> Vec<Option<(f64, Hit)>> {
-        let w = self.scenario.state_at(t);
+        let w = self.world_at(t);
         let poses = self.lhd.poses(&w.machine);
         self.lidar
             .cast_scan(&(poses.base * self.lidar.mount()), &self.lidar_targets(&w))
@@ -178,10 +208,10 @@ impl Simulation {
 
     /// The moving and static meshes the rays are cast against, nearest first, in the state `w`
     /// (the chassis, rigid with the sensor, is cast once at start-up and is not among them).
-    pub fn lidar_targets(&self, w: &WorldState) -> [Target<'_>; 5] {
+    pub fn lidar_targets(&self, w: &WorldState) -> Vec<Target<'_>> {
         let poses = self.lhd.poses(&w.machine);
         let id = Isometry3::identity();
-        [
+        let mut targets = vec![
             Target {
                 mesh: &self.lhd.bucket,
                 pose: poses.bucket,
@@ -194,7 +224,7 @@ impl Simulation {
             },
             Target {
                 mesh: &self.truck.mesh,
-                pose: truck_pose(&w.truck),
+                pose: truck_pose_3d(&w.truck, &w.truck_attitude),
                 hit: Hit::Truck,
             },
             Target {
@@ -207,7 +237,22 @@ impl Simulation {
                 pose: id,
                 hit: Hit::Pile,
             },
-        ]
+        ];
+        if let Some(p) = &self.scene.pillars {
+            targets.push(Target {
+                mesh: p,
+                pose: id,
+                hit: Hit::Tunnel,
+            });
+        }
+        if self.scenario.articulates() {
+            targets.push(Target {
+                mesh: &self.lhd.rear_frame,
+                pose: poses.rear,
+                hit: Hit::Chassis,
+            });
+        }
+        targets
     }
 
     /// Index of the inclinometer sample current at `t` (the latest at or before `t`).
@@ -249,7 +294,7 @@ impl Simulation {
 
     /// Ground truth at `t`.
     pub fn truth(&self, t: f64) -> Truth {
-        let w = self.scenario.state_at(t);
+        let w = self.world_at(t);
         let m = w.machine;
         let poses = self.lhd.poses(&m);
         let tip_base = self.lhd.tooth_tip_in_base(m.q1, m.q2);
@@ -265,10 +310,44 @@ impl Simulation {
                 &self.lhd,
                 &poses.bucket,
                 &self.truck,
-                &truck_pose(&w.truck),
+                &truck_pose_3d(&w.truck, &w.truck_attitude),
             ),
         }
     }
+}
+
+/// A truck standing below the floor (its height, or its lowest part after the variation): an
+/// error naming the keyframe's `truck_z`, or the variation's `raise`.
+fn check_truck_on_the_floor(scenario: &Scenario, truck: &TruckModel) -> Result<(), SimError> {
+    let lowest = truck
+        .boxes
+        .iter()
+        .map(|(_, b)| b.min[2])
+        .fold(f64::INFINITY, f64::min);
+    const TOL: f64 = 0.05;
+    if lowest < -TOL {
+        return Err(SimError::ConfigValue {
+            key: KeyPath::dotted("truck.variation.raise"),
+            message: format!(
+                "puts the truck's lowest part {:.3} m under the floor",
+                -lowest
+            ),
+        });
+    }
+    for (i, (t, w)) in scenario.keyframe_states().enumerate() {
+        let z = w.truck_attitude.z;
+        if z < -TOL || lowest + z < -TOL {
+            return Err(SimError::ScenarioValue {
+                scenario: scenario.name().to_string(),
+                key: KeyPath::default().key("keyframes").index(i).key("truck_z"),
+                message: format!(
+                    "truck_z = {z} at t = {t} puts the truck under the floor (lowest part at {:.3} m)",
+                    lowest + z
+                ),
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Maps a clock in microseconds (e.g. since the Unix epoch) to scenario time.
