@@ -16,7 +16,7 @@ use crate::noise::hash;
 use crate::scenario::{PoseFrame, Scenario, WorldState};
 use crate::scene::Scene;
 use crate::truck::{TruckModel, truck_pose_3d};
-use crate::truth::{self, Clearance};
+use crate::truth::{self, ClassClearances, Clearance};
 
 /// Ground truth at one instant.
 #[derive(Clone, Debug, PartialEq)]
@@ -37,6 +37,23 @@ pub struct Truth {
     pub tunnel: Clearance,
     /// Bucket to truck.
     pub truck_clearance: Clearance,
+    /// Bucket to each class (walls, roof, floor, pile, truck, machine), each with its closest
+    /// pair. `tunnel` is the least of walls, roof, floor and pile; `truck_clearance` is `truck`.
+    pub classes: ClassClearances,
+}
+
+/// What the truck's pose publisher says at one instant (see `[truck_pose_source]`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TruckPoseEstimate {
+    /// The estimated `T_WT`.
+    pub in_world: Isometry3<f64>,
+    /// The estimated `T_BT` (relative to the LHD's base at the instant it describes).
+    pub in_base: Isometry3<f64>,
+    /// Its stamp, s of scenario time: the instant it describes (`stamp = "measured"`) or the
+    /// instant it is published (`"published"`).
+    pub stamp: f64,
+    /// The instant it describes, s.
+    pub describes: f64,
 }
 
 /// A simulated world playing a scenario.
@@ -292,12 +309,63 @@ impl Simulation {
         self.inclination_sample(self.inclination_index(t))
     }
 
+    /// What the truck pose's publisher says at scenario time `t`: the true pose `delay_s` earlier
+    /// with its bias and white noise (drawn from `(seed, t to the microsecond)`), stamped as
+    /// configured. Without `[truck_pose_source]`: the true pose at `t`, stamped `t`.
+    pub fn truck_pose_estimate(&self, t: f64) -> TruckPoseEstimate {
+        let Some(src) = &self.config.truck_pose_source else {
+            let w = self.world_at(t);
+            let t_wt = truck_pose_3d(&w.truck, &w.truck_attitude);
+            return TruckPoseEstimate {
+                in_world: t_wt,
+                in_base: w.machine.base_pose().inverse() * t_wt,
+                stamp: t,
+                describes: t,
+            };
+        };
+        let at = t - src.delay_s;
+        let w = self.world_at(at);
+        let key = (t * 1e6).round() as i64;
+        let g = |k: u64| {
+            let h1 = hash(&[self.seed, 0x7a, key as u64, k, 1]);
+            let h2 = hash(&[self.seed, 0x7a, key as u64, k, 2]);
+            let u1 = ((h1 >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
+            let u2 = (h2 >> 11) as f64 / (1u64 << 53) as f64;
+            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        };
+        let b = src.position_bias;
+        let err = Isometry3::from_parts(
+            nalgebra::Translation3::new(
+                b[0] + src.position_noise * g(0),
+                b[1] + src.position_noise * g(1),
+                b[2] + src.position_noise * g(2),
+            ),
+            UnitQuaternion::from_axis_angle(
+                &nalgebra::Vector3::z_axis(),
+                src.yaw_bias + src.yaw_noise * g(3),
+            ),
+        );
+        let t_wt = truck_pose_3d(&w.truck, &w.truck_attitude) * err;
+        TruckPoseEstimate {
+            in_world: t_wt,
+            in_base: w.machine.base_pose().inverse() * t_wt,
+            stamp: match src.stamp {
+                crate::config::PoseStamp::Measured => at,
+                crate::config::PoseStamp::Published => t,
+            },
+            describes: at,
+        }
+    }
+
     /// Ground truth at `t`.
     pub fn truth(&self, t: f64) -> Truth {
         let w = self.world_at(t);
         let m = w.machine;
         let poses = self.lhd.poses(&m);
         let tip_base = self.lhd.tooth_tip_in_base(m.q1, m.q2);
+        let truck_pose = truck_pose_3d(&w.truck, &w.truck_attitude);
+        let classes =
+            truth::class_clearances(&self.lhd, &poses, &self.scene, &self.truck, &truck_pose);
         Truth {
             t,
             machine: m,
@@ -306,12 +374,8 @@ impl Simulation {
             tooth_tip_world: poses.base * tip_base,
             bucket_in_base: self.lhd.bucket_in_base(m.q1, m.q2),
             tunnel: truth::tunnel_clearance(&self.lhd, &poses.bucket, &self.scene),
-            truck_clearance: truth::truck_clearance(
-                &self.lhd,
-                &poses.bucket,
-                &self.truck,
-                &truck_pose_3d(&w.truck, &w.truck_attitude),
-            ),
+            truck_clearance: classes.truck.clone(),
+            classes,
         }
     }
 }

@@ -607,6 +607,117 @@ fn truth_distances_agree_with_brute_force_over_vertices_edges_and_faces() {
 }
 
 #[test]
+fn truth_by_class_agrees_with_brute_force() {
+    let config = default_config();
+    let sc = scenario(&config, POSES);
+    let sim = Simulation::new(config, sc, 0).unwrap();
+    let meshes = sim.scene().class_meshes();
+    let id = Isometry3::identity();
+    let class_tris = |m: &Option<parry3d_f64::shape::TriMesh>| {
+        let m = m.as_ref().expect("class mesh");
+        tris(m.vertices(), m.indices(), &id)
+    };
+    let (walls, roof, floor) = (
+        class_tris(&meshes.walls),
+        class_tris(&meshes.roof),
+        class_tris(&meshes.floor),
+    );
+    let pile = tris(sim.scene().pile.vertices(), sim.scene().pile.indices(), &id);
+    // Every tunnel triangle is in exactly one class.
+    assert_eq!(
+        walls.len() + roof.len() + floor.len(),
+        sim.scene().tunnel.num_triangles()
+    );
+    for t in [0.0, 1.0, 2.0, 3.0, 4.0, 5.0] {
+        let truth = sim.truth(t);
+        let c = &truth.classes;
+        let bucket = bucket_tris(&sim, t);
+        for (name, got, all) in [
+            ("walls", &c.walls, &walls),
+            ("roof", &c.roof, &roof),
+            ("floor", &c.floor, &floor),
+            ("pile", &c.pile, &pile),
+        ] {
+            let d = got.distance;
+            assert!(d > 0.0, "t = {t}: {name} {d}");
+            let cand = near(all.clone(), &bucket, d + 0.05);
+            let bf = if cand.is_empty() {
+                f64::INFINITY
+            } else {
+                brute_force(&bucket, &cand)
+            };
+            assert!(
+                (bf - d).abs() < 1e-6,
+                "t = {t}: {name} truth {d} vs brute force {bf}"
+            );
+            let gap = (got.bucket_point - got.other_point).norm();
+            assert!(
+                (gap - d).abs() < 1e-6,
+                "{name}: closest pair {gap} apart, not {d}"
+            );
+        }
+        // The tunnel truth is the least of its classes, and the truck truth is the truck class.
+        let least = [&c.walls, &c.roof, &c.floor, &c.pile]
+            .iter()
+            .map(|c| c.distance)
+            .fold(f64::INFINITY, f64::min);
+        assert!((least - truth.tunnel.distance).abs() < 1e-9, "t = {t}");
+        assert_eq!(c.truck, truth.truck_clearance);
+        // The machine class: the bucket to the front and rear frames' boxes.
+        let poses = sim.lhd_poses(t);
+        let [front, rear] = &sim.lhd().frame_parts;
+        let mut frames = tris(&front.vertices, &front.indices, &poses.base);
+        frames.extend(tris(&rear.vertices, &rear.indices, &poses.rear));
+        let bf = brute_force(&bucket, &frames);
+        assert!(
+            (bf - c.machine.distance).abs() < 1e-6,
+            "t = {t}: machine {} vs {bf}",
+            c.machine.distance
+        );
+    }
+    assert_eq!(sim.truth(0.0).classes.walls.part, "left_wall");
+    assert_eq!(sim.truth(2.0).classes.roof.part, "roof");
+    let hazards = [lhd_sim::scene::Class::Walls, lhd_sim::scene::Class::Roof];
+    let (class, _) = sim.truth(3.0).classes.min_over(&hazards).unwrap();
+    assert_eq!(class, lhd_sim::scene::Class::Walls);
+}
+
+#[test]
+fn digging_into_the_floor_is_negative_for_the_floor_class_only() {
+    let mut config = default_config();
+    config.scene.roughness = 0.0;
+    config.scene.floor_roughness = 0.0;
+    // Boom down, bucket tipped forward, the machine pitched nose-down until the cutting edge is
+    // about 8 cm into the flat floor (the edge is about 4.95 m ahead of the base origin).
+    let sim_at = |pitch: f64| {
+        let text = format!(
+            "name = \"dig\"\nduration = 1.0\n[[keyframes]]\nt = 0.0\nq1 = -0.45\nq2 = -0.2\npitch = {pitch}\n"
+        );
+        Simulation::new(config.clone(), scenario(&config, &text), 0).unwrap()
+    };
+    let lowest = |sim: &Simulation| {
+        let pose = sim.lhd_poses(0.0).bucket;
+        sim.lhd()
+            .bucket_parts
+            .iter()
+            .flat_map(|p| p.vertices.iter().map(move |v| (pose * v).z))
+            .fold(f64::INFINITY, f64::min)
+    };
+    let pitch = -((lowest(&sim_at(0.0)) + 0.08) / 4.95).atan();
+    let sim = sim_at(pitch);
+    let edge = lowest(&sim);
+    assert!(edge < -0.02, "edge at {edge}");
+    let c = sim.truth(0.0).classes;
+    assert!(
+        (c.floor.distance - edge).abs() < 1e-6,
+        "floor {} vs edge {edge}",
+        c.floor.distance
+    );
+    assert!(c.walls.distance > 0.5 && c.roof.distance > 1.0);
+    assert_eq!(sim.truth(0.0).tunnel.part, "floor");
+}
+
+#[test]
 fn penetration_is_negative_with_the_depth_into_a_flat_wall() {
     let mut config = default_config();
     config.scene.roughness = 0.0;
@@ -629,6 +740,8 @@ fn penetration_is_negative_with_the_depth_into_a_flat_wall() {
         inside.tunnel.distance
     );
     assert_eq!(inside.tunnel.part, "left_wall");
+    assert!((inside.classes.walls.distance + 0.12).abs() < 1e-6);
+    assert!(inside.classes.floor.distance > 0.1 && inside.classes.roof.distance > 0.1);
     let outside = sim.truth(1.0);
     assert!(
         (outside.tunnel.distance - 0.07).abs() < 1e-6,

@@ -387,3 +387,59 @@ fn a_raised_and_tilted_truck_is_posed_in_three_dimensions() {
     assert!((x.z - 0.05f64.sin()).abs() < 1e-12);
     assert!(y.z < 0.0);
 }
+
+#[test]
+fn the_truck_pose_source_delays_and_errs_by_the_configured_amounts() {
+    use lhd_sim::config::{PoseStamp, TruckPoseSourceConfig};
+    let moving =
+        "name = \"m\"\n[[keyframes]]\nt = 0.0\nx = 2.0\n[[keyframes]]\nt = 10.0\nx = 12.0\n";
+    let mut c = config();
+    c.truck_pose_source = Some(TruckPoseSourceConfig {
+        delay_s: 0.4,
+        stamp: PoseStamp::Measured,
+        position_noise: 0.0,
+        yaw_noise: 0.0,
+        position_bias: [0.1, 0.0, 0.0],
+        yaw_bias: 0.0,
+    });
+    let sim = sim_with(c.clone(), moving).unwrap();
+    let e = sim.truck_pose_estimate(5.0);
+    assert!((e.stamp - 4.6).abs() < 1e-12 && (e.describes - 4.6).abs() < 1e-12);
+    // The LHD moves at 1 m/s: T_BT 0.4 s ago is 0.4 m farther, plus the 0.1 m bias along T's x.
+    let true_then = sim.truck_pose_in_base(4.6);
+    let d = e.in_base.translation.vector - true_then.translation.vector;
+    assert!((d - true_then.rotation * nalgebra::Vector3::new(0.1, 0.0, 0.0)).norm() < 1e-12);
+    let now = sim.truck_pose_in_base(5.0);
+    assert!((true_then.translation.vector.x - now.translation.vector.x - 0.4).abs() < 1e-9);
+    // Stamped when published, the same delay is hidden.
+    c.truck_pose_source.as_mut().unwrap().stamp = PoseStamp::Published;
+    assert_eq!(
+        sim_with(c.clone(), moving)
+            .unwrap()
+            .truck_pose_estimate(5.0)
+            .stamp,
+        5.0
+    );
+    // White noise of the configured size, repeatable.
+    let src = c.truck_pose_source.as_mut().unwrap();
+    src.position_noise = 0.05;
+    src.position_bias = [0.0; 3];
+    src.delay_s = 0.0;
+    let sim = sim_with(c, moving).unwrap();
+    let errs: Vec<f64> = (0..2000)
+        .map(|k| {
+            let t = k as f64 * 0.005;
+            sim.truck_pose_estimate(t).in_world.translation.vector.y
+                - sim.truck_in_world(t).translation.vector.y
+        })
+        .collect();
+    let sd = (errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64).sqrt();
+    assert!((sd - 0.05).abs() < 0.005, "sd {sd}");
+    assert_eq!(sim.truck_pose_estimate(3.0), sim.truck_pose_estimate(3.0));
+    // Without a source the estimate is the truth.
+    let exact = sim_with(config(), moving).unwrap();
+    assert_eq!(
+        exact.truck_pose_estimate(2.0).in_base,
+        exact.truck_pose_in_base(2.0)
+    );
+}
