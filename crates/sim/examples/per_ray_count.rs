@@ -19,7 +19,7 @@ fn main() {
         let targets = sim.lidar_targets(&w);
         let prepared = Lidar::prepare(&targets);
         let wl = sim.lidar_in_world(t);
-        for d in sim.lidar().directions() {
+        for d in sim.lidar().directions().iter() {
             hits += sim.lidar().cast_exact(&wl, d, &prepared).is_some() as usize;
         }
     }

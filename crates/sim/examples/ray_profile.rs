@@ -111,7 +111,7 @@ fn main() {
         for _ in 0..5 {
             let t0 = Instant::now();
             hits = 0;
-            for d in sim.lidar().directions() {
+            for d in sim.lidar().directions().iter() {
                 if sim.lidar().cast_exact(&wl, d, &prep).is_some() {
                     hits += 1;
                 }

@@ -7,6 +7,48 @@
 use serde::Deserialize;
 
 use crate::SimError;
+use crate::key::KeyPath;
+
+mod validate;
+
+impl SimConfig {
+    /// Every LiDAR: `[lidar]` first, then each `[[lidars]]` table merged over it (its keys
+    /// replace `[lidar]`'s, nested tables key by key).
+    pub fn sensors(&self) -> Result<Vec<LidarConfig>, SimError> {
+        let mut out = vec![self.lidar.clone()];
+        let base = toml::Value::try_from(&self.lidar).map_err(|e| SimError::ConfigValue {
+            key: KeyPath::dotted("lidar"),
+            message: e.to_string(),
+        })?;
+        for (i, extra) in self.lidars.iter().enumerate() {
+            let mut merged = base.clone();
+            merge(&mut merged, &toml::Value::Table(extra.clone()));
+            let c = LidarConfig::deserialize(merged).map_err(|e| SimError::ConfigValue {
+                key: KeyPath::default().key("lidars").index(i),
+                message: e.to_string().trim_end().to_string(),
+            })?;
+            out.push(c);
+        }
+        Ok(out)
+    }
+}
+
+/// `over`'s keys replace `into`'s; tables merge key by key.
+fn merge(into: &mut toml::Value, over: &toml::Value) {
+    match (into, over) {
+        (toml::Value::Table(a), toml::Value::Table(b)) => {
+            for (k, v) in b {
+                match a.get_mut(k) {
+                    Some(old) if old.is_table() && v.is_table() => merge(old, v),
+                    _ => {
+                        a.insert(k.clone(), v.clone());
+                    }
+                }
+            }
+        }
+        (a, b) => *a = b.clone(),
+    }
+}
 
 /// The whole simulator configuration: scene, LHD, truck, LiDAR and inclinometers.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
@@ -18,8 +60,12 @@ pub struct SimConfig {
     pub lhd: LhdConfig,
     /// The true geometry of the truck.
     pub truck: TruckConfig,
-    /// The LiDAR model.
+    /// The LiDAR model (the first sensor).
     pub lidar: LidarConfig,
+    /// More LiDARs: each table holds the keys that differ from `[lidar]` (at least `id`,
+    /// usually `channel`, `position`, `rpy`); see [`SimConfig::sensors`].
+    #[serde(default)]
+    pub lidars: Vec<toml::Table>,
     /// The inclinometer models.
     pub inclinometers: InclinometersConfig,
     /// Settings of the publisher programs (`lidar-publisher`, `angle-publisher`); the library
@@ -427,9 +473,64 @@ pub enum PoseStamp {
 }
 
 /// The LiDAR model.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct LidarConfig {
+    /// The sensor's id: the `frame` of its `point_cloud_t` messages.
+    #[serde(default = "lidar_id")]
+    pub id: String,
+    /// The LCM channel its scans are published on (the library only carries it).
+    #[serde(default = "lidar_channel")]
+    pub channel: String,
+    /// The sensor's clock minus the true time, s: its scans are stamped this much late.
+    #[serde(default)]
+    pub clock_offset_s: f64,
+    /// The body it is mounted on (`front`, the default, or `rear`); `position` and `rpy` are in
+    /// that body's frame (`B`, or the rear frame's reference, which is `B` at zero articulation).
+    #[serde(default)]
+    pub body: Body,
+    /// The ray pattern: `grid` (azimuth x elevation at the resolutions below, the default),
+    /// `multibeam` (a spinning sensor's beams, `[lidar.multibeam]`), `rosette` (a non-repetitive
+    /// scan, `[lidar.rosette]`).
+    #[serde(default)]
+    pub pattern: PatternKind,
+    /// The multi-beam pattern (with `pattern = "multibeam"`).
+    #[serde(default)]
+    pub multibeam: Option<MultiBeamConfig>,
+    /// The rosette pattern (with `pattern = "rosette"`).
+    #[serde(default)]
+    pub rosette: Option<RosetteConfig>,
+    /// Time over which the rays of one scan fire, s (0: all at the scan's instant). Grid: its
+    /// columns in order over this time; multibeam: one revolution (a window of the columns fires
+    /// in its share of it); rosette: its points in order.
+    #[serde(default)]
+    pub scan_time_s: f64,
+    /// Number of time slices a firing scan is cast in: each slice's rays see the sensor and the
+    /// bodies as they are at the slice's middle instant (and report their own firing times).
+    #[serde(default = "ten")]
+    pub motion_slices: usize,
+    /// Full beam divergence, mrad (0: a beam is a ray). Rays at a range discontinuity are cast
+    /// again at the beam's edges and return the energy-weighted mean range (mixed pixels).
+    #[serde(default)]
+    pub beam_divergence_mrad: f64,
+    /// Range jump to a neighbouring ray that makes a ray an edge ray (for the divergence), m.
+    #[serde(default = "tenth")]
+    pub mixed_pixel_min_jump: f64,
+    /// Range at which half of the returns from a surface seen head-on are lost, m (0: no loss
+    /// with range or incidence). At incidence `a` that range shrinks to `r50 sqrt(cos a)`.
+    #[serde(default)]
+    pub dropout_range_50: f64,
+    /// Steepness of that loss: detection probability `1 / (1 + (r / r50_a)^k)`.
+    #[serde(default = "eight")]
+    pub dropout_sharpness: f64,
+    /// Which return a ray reports through dust: `first` (the default), `last` (the surface behind
+    /// the dust when there is one), `dual` (both, two points).
+    #[serde(default)]
+    pub return_mode: ReturnMode,
+    /// How rays are cast: `auto` (the footprint grid for grid and multibeam patterns, one BVH
+    /// walk per ray for the rosette), `grid` or `bvh`.
+    #[serde(default)]
+    pub caster: Caster,
     /// Optical centre in the base frame `B` (`T_BL` translation), m.
     pub position: [f64; 3],
     /// Mount attitude (roll, pitch, yaw) of `L` in `B`, rad; `R_BL = Rz(yaw) Ry(pitch) Rx(roll)`
@@ -457,6 +558,110 @@ pub struct LidarConfig {
     pub dust_density: f64,
     /// Dust only exists within this range of the sensor, m.
     pub dust_max_range: f64,
+}
+
+fn lidar_id() -> String {
+    "lidar".into()
+}
+
+fn lidar_channel() -> String {
+    "LIDAR_POINTS".into()
+}
+
+fn ten() -> usize {
+    10
+}
+
+fn tenth() -> f64 {
+    0.1
+}
+
+fn eight() -> f64 {
+    8.0
+}
+
+/// The body a LiDAR is mounted on.
+#[derive(Clone, Copy, Debug, Default, Deserialize, serde::Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Body {
+    /// The front frame (with the boom).
+    #[default]
+    Front,
+    /// The rear frame.
+    Rear,
+}
+
+/// A LiDAR's ray pattern.
+#[derive(Clone, Copy, Debug, Default, Deserialize, serde::Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum PatternKind {
+    /// Azimuth x elevation at uniform resolutions.
+    #[default]
+    Grid,
+    /// A spinning multi-beam sensor.
+    Multibeam,
+    /// A non-repetitive rosette (two counter-rotating prisms).
+    Rosette,
+}
+
+/// Which returns a ray reports.
+#[derive(Clone, Copy, Debug, Default, Deserialize, serde::Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ReturnMode {
+    /// The first (nearest) return.
+    #[default]
+    First,
+    /// The last return.
+    Last,
+    /// First and last, as two points when they differ.
+    Dual,
+}
+
+/// How the rays of a scan are cast.
+#[derive(Clone, Copy, Debug, Default, Deserialize, serde::Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Caster {
+    /// The footprint grid where the pattern has rows and columns, else per-ray BVH walks.
+    #[default]
+    Auto,
+    /// Each triangle against the rays of its footprint (grid and multibeam patterns only).
+    Grid,
+    /// One BVH walk per ray.
+    Bvh,
+}
+
+/// A spinning multi-beam sensor: beams at fixed elevations (rows) fired at every column of a
+/// revolution; the columns within `azimuth_fov_deg` are kept.
+#[derive(Clone, Debug, Default, Deserialize, serde::Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MultiBeamConfig {
+    /// A preset's beam angles and columns (`ouster-os0-32`, `ouster-os1-32`, `ouster-os2-32`;
+    /// `config/lidar-presets/`); the keys below override it.
+    #[serde(default)]
+    pub preset: Option<String>,
+    /// Columns per revolution.
+    #[serde(default)]
+    pub columns: Option<usize>,
+    /// The beams' elevations, deg.
+    #[serde(default)]
+    pub elevations_deg: Option<Vec<f64>>,
+    /// The beams' azimuth offsets, deg (a beam's azimuth is its column's minus its offset, as in
+    /// Ouster's metadata); absent: none.
+    #[serde(default)]
+    pub azimuth_offsets_deg: Option<Vec<f64>>,
+}
+
+/// A non-repetitive rosette: two prisms turning at different rates each deflect the beam by half
+/// the radius; the pattern continues from scan to scan.
+#[derive(Clone, Copy, Debug, Deserialize, serde::Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RosetteConfig {
+    /// Points per scan.
+    pub points: usize,
+    /// Radius of the circular field of view about the optical axis, deg.
+    pub radius_deg: f64,
+    /// The two prisms' rotation rates, Hz (opposite signs for a rosette).
+    pub rotor_hz: [f64; 2],
 }
 
 /// One inclinometer channel.
@@ -487,162 +692,4 @@ pub struct InclinometersConfig {
     pub chassis_pitch: SensorConfig,
     /// Chassis roll channel.
     pub chassis_roll: SensorConfig,
-}
-
-fn check(ok: bool, what: &str) -> Result<(), SimError> {
-    if ok {
-        Ok(())
-    } else {
-        Err(SimError::Config(what.to_string()))
-    }
-}
-
-fn check_box(b: &BoxConfig, what: &str) -> Result<(), SimError> {
-    check(
-        (0..3).all(|i| b.min[i].is_finite() && b.max[i].is_finite() && b.min[i] < b.max[i]),
-        &format!("{what}: min must be below max on every axis"),
-    )
-}
-
-impl SimConfig {
-    /// Checks ranges and consistency; every simulator constructor calls it.
-    pub fn validate(&self) -> Result<(), SimError> {
-        let s = &self.scene;
-        check(s.x_min < s.x_max, "scene.x_min must be below scene.x_max")?;
-        check(s.drift_width > 0.0, "scene.drift_width must be positive")?;
-        check(
-            s.wall_height > 0.0 && s.crown_height > s.wall_height,
-            "scene: 0 < wall_height < crown_height",
-        )?;
-        check(
-            s.crown_height - s.wall_height <= s.drift_width / 2.0,
-            "scene: the roof's rise (crown - wall height) must not exceed half the drift width",
-        )?;
-        check(
-            s.bay_width >= s.drift_width
-                && s.bay_wall_height >= s.wall_height
-                && s.bay_crown_height > s.bay_wall_height
-                && s.bay_crown_height - s.bay_wall_height <= s.bay_width / 2.0,
-            "scene: the bay must be at least as wide and high as the drift, with a rise <= half its width",
-        )?;
-        check(
-            s.bay_length > 0.0
-                && s.bay_transition > 0.0
-                && s.bay_x_start - s.bay_transition > s.x_min
-                && s.bay_x_start + s.bay_length + s.bay_transition < s.x_max,
-            "scene: the bay (with its transitions) must lie inside [x_min, x_max]",
-        )?;
-        check(
-            (0.0..=0.5).contains(&s.roughness) && (0.0..=0.2).contains(&s.floor_roughness),
-            "scene: roughness in [0, 0.5] m, floor_roughness in [0, 0.2] m",
-        )?;
-        check(
-            s.roughness_wavelength > 0.0,
-            "scene.roughness_wavelength must be positive",
-        )?;
-        check(
-            (0.02..=1.0).contains(&s.mesh_spacing),
-            "scene.mesh_spacing must be in [0.02, 1.0] m",
-        )?;
-        check(
-            s.pile.half_length > 0.0 && s.pile.half_width > 0.0 && s.pile.height > 0.0,
-            "scene.pile: half_length, half_width and height must be positive",
-        )?;
-
-        let l = &self.lhd;
-        check(l.boom_length > 0.0, "lhd.boom_length must be positive")?;
-        check(
-            l.boom_arm_width > 0.0 && l.boom_arm_thickness > 0.0 && l.bucket_width > 0.0,
-            "lhd: boom arm sizes and bucket width must be positive",
-        )?;
-        check(
-            l.bucket_profile.len() >= 3,
-            "lhd.bucket_profile needs at least 3 vertices",
-        )?;
-        check(
-            l.tooth_thickness > 0.0,
-            "lhd.tooth_thickness must be positive",
-        )?;
-        check_box(&l.front_frame, "lhd.front_frame")?;
-        check_box(&l.rear_frame, "lhd.rear_frame")?;
-        check(
-            l.q1_range[0] < l.q1_range[1] && l.q2_range[0] < l.q2_range[1],
-            "lhd: joint ranges must be [low, high] with low < high",
-        )?;
-
-        check(
-            !self.truck.parts.is_empty(),
-            "truck.parts must not be empty",
-        )?;
-        for p in &self.truck.parts {
-            check_box(
-                &BoxConfig {
-                    min: p.min,
-                    max: p.max,
-                },
-                &format!("truck part {}", p.name),
-            )?;
-        }
-
-        let d = &self.lidar;
-        check(
-            d.azimuth_fov_deg > 0.0
-                && d.azimuth_fov_deg <= 360.0
-                && d.elevation_fov_deg > 0.0
-                && d.elevation_fov_deg < 180.0,
-            "lidar: fields of view must be in (0, 360] and (0, 180) degrees",
-        )?;
-        check(
-            d.azimuth_resolution_deg > 0.0 && d.elevation_resolution_deg > 0.0,
-            "lidar: resolutions must be positive",
-        )?;
-        let n = (d.azimuth_fov_deg / d.azimuth_resolution_deg).round()
-            * (d.elevation_fov_deg / d.elevation_resolution_deg).round();
-        check(
-            (1.0..=4.0e6).contains(&n),
-            "lidar: between 1 and 4 million rays per scan",
-        )?;
-        check(d.rate_hz > 0.0, "lidar.rate_hz must be positive")?;
-        check(
-            d.min_range >= 0.0 && d.max_range > d.min_range,
-            "lidar: 0 <= min_range < max_range",
-        )?;
-        check(
-            d.range_noise >= 0.0,
-            "lidar.range_noise must not be negative",
-        )?;
-        check(
-            (0.0..=1.0).contains(&d.dropout),
-            "lidar.dropout is a probability in [0, 1]",
-        )?;
-        check(
-            d.dust_density >= 0.0 && d.dust_max_range >= 0.0,
-            "lidar: dust_density and dust_max_range must not be negative",
-        )?;
-
-        let i = &self.inclinometers;
-        check(
-            i.rate_hz > 0.0 && i.rate_hz <= 10_000.0,
-            "inclinometers.rate_hz in (0, 10000]",
-        )?;
-        for (name, c) in [
-            ("boom", &i.boom),
-            ("bucket", &i.bucket),
-            ("chassis_pitch", &i.chassis_pitch),
-            ("chassis_roll", &i.chassis_roll),
-        ] {
-            check(
-                c.noise_std >= 0.0
-                    && c.quantum >= 0.0
-                    && c.time_constant >= 0.0
-                    && c.bias.is_finite(),
-                &format!("inclinometers.{name}: noise_std, quantum, time_constant >= 0"),
-            )?;
-            check(
-                c.time_constant <= 10.0,
-                &format!("inclinometers.{name}.time_constant must be at most 10 s"),
-            )?;
-        }
-        Ok(())
-    }
 }

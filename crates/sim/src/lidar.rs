@@ -1,16 +1,27 @@
-//! The LiDAR: a grid of rays cast against the posed scene, in parallel, with range noise,
-//! dropouts and dust.
+//! The LiDAR: a pattern of rays (a uniform grid, a spinning sensor's beams, or a non-repetitive
+//! rosette) cast against the posed scene, in parallel, with range noise, dropouts (constant, and
+//! by range and incidence), dust with first and last returns, beam divergence (mixed pixels at
+//! edges), and rays that fire over time while the machine moves (motion distortion).
 //!
-//! A scan finds every ray's nearest hit triangle by triangle (module `grid`: each triangle in
-//! range is tested against the rays of its projected footprint), which is exact and about five
-//! times faster than one BVH walk per ray; [`cast_exact`](Lidar::cast_exact) and
-//! [`cast_ray_mesh`] are the per-ray casts on the meshes' parry BVHs, kept for single rays and as
-//! the reference the scans are tested against.
+//! A grid or multi-beam scan finds every ray's nearest hit triangle by triangle (module `grid`:
+//! each triangle in range is tested against the rays of its projected footprint), which is exact
+//! and about five times faster than one BVH walk per ray; [`cast_exact`](Lidar::cast_exact) and
+//! [`cast_ray_mesh`] are the per-ray casts on the meshes' parry BVHs, used for the rosette (whose
+//! rays form no grid), for the rays at a beam's edges, and as the reference the scans are tested
+//! against.
 //!
-//! Determinism: the rays of one scan are split into rows (one elevation each); every row draws
-//! from its own ChaCha8 generator seeded from (seed, scan key, row). The scan key is the scan's
-//! time stamp in microseconds, so a scan does not depend on which scans were generated before it
-//! nor on how rayon schedules the rows.
+//! A scan whose rays fire over `scan_time_s` is cast in `motion_slices` time slices: each slice
+//! sees the sensor and the bodies where they are at its middle instant ([`View`]), and every point
+//! carries its own firing time.
+//!
+//! Determinism: the rays of one scan are split into rows (one elevation each; chunks of the
+//! rosette); every row draws from its own ChaCha8 generator seeded from (seed, scan key, row). The
+//! scan key is the scan's time stamp in microseconds, so a scan does not depend on which scans
+//! were generated before it nor on how rayon schedules the rows. Features that need more draws
+//! (incidence dropout, dual returns) take them from a second generator per row, so the default
+//! sensor's draws are unchanged.
+
+use std::borrow::Cow;
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use parry3d_f64::shape::TriMesh;
@@ -19,10 +30,16 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 
-use crate::config::LidarConfig;
+use crate::config::{Caster, LidarConfig, ReturnMode};
 use crate::noise::hash;
 
 mod grid;
+mod pattern;
+pub mod presets;
+
+pub use grid::View;
+use pattern::Rays;
+pub(crate) use pattern::multibeam_beams as pattern_beams;
 
 /// What a LiDAR return came from (the simulator's ground-truth label of each point).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -61,6 +78,16 @@ pub fn cast_ray_mesh(
     dir: &Vector3<f64>,
     max_toi: f64,
 ) -> Option<f64> {
+    cast_ray_mesh_triangle(mesh, origin, dir, max_toi).map(|(toi, _)| toi)
+}
+
+/// As [`cast_ray_mesh`], with the index of the triangle hit.
+pub fn cast_ray_mesh_triangle(
+    mesh: &TriMesh,
+    origin: &Point3<f64>,
+    dir: &Vector3<f64>,
+    max_toi: f64,
+) -> Option<(f64, u32)> {
     let inv = Vector3::new(1.0 / dir.x, 1.0 / dir.y, 1.0 / dir.z);
     let verts = mesh.vertices();
     let idx = mesh.indices();
@@ -115,7 +142,20 @@ pub fn cast_ray_mesh(
                 (toi >= 0.0 && toi < best).then_some(toi)
             },
         )
-        .map(|(_, toi)| toi)
+        .map(|(prim, toi)| (toi, prim))
+}
+
+/// |cos| of the angle between a unit direction and triangle `tri`'s normal.
+fn incidence(mesh: &TriMesh, tri: u32, dir: &Vector3<f64>) -> f64 {
+    let t = mesh.indices()[tri as usize];
+    let v = mesh.vertices();
+    let n = (v[t[1] as usize] - v[t[0] as usize]).cross(&(v[t[2] as usize] - v[t[0] as usize]));
+    let len = n.norm();
+    if len > 0.0 {
+        (dir.dot(&n) / len).abs()
+    } else {
+        1.0
+    }
 }
 
 /// Whether the ray `origin + t dir`, `t` in `[0, tmax]`, meets the box `[lo, hi]`.
@@ -168,12 +208,18 @@ pub struct Target<'a> {
 /// One scan.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Frame {
-    /// Capture time, s of scenario time.
+    /// The sensor's id (its `point_cloud_t`'s `frame`).
+    pub sensor: String,
+    /// Capture time (the scan's instant; its first rays fire then), s of scenario time.
     pub stamp: f64,
-    /// Points in the LiDAR frame `L`, m.
+    /// The stamp the sensor puts on it: `stamp` plus its clock offset, s.
+    pub sensor_stamp: f64,
+    /// Points in the LiDAR frame `L` at their own firing instant, m.
     pub points: Vec<[f32; 3]>,
     /// What each point hit (same order as `points`).
     pub hits: Vec<Hit>,
+    /// Each point's firing time after `stamp`, s (all 0 for a scan taken at one instant).
+    pub times: Vec<f32>,
     /// Rays cast.
     pub rays: usize,
     /// Rays that returned nothing (no surface within range, dropout, or outside the range limits).
@@ -184,77 +230,86 @@ pub struct Frame {
 #[derive(Clone, Debug)]
 pub struct Lidar {
     config: LidarConfig,
-    /// `T_BL`.
+    /// `T_BL` (or the mount in the rear frame's reference for a rear-mounted sensor).
     mount: Isometry3<f64>,
-    /// Unit ray directions in `L`, row (elevation) major.
-    dirs: Vec<Vector3<f64>>,
-    n_az: usize,
-    /// Range of every ray to the bodies rigid with the sensor, and their label.
+    rays: Rays,
+    /// Range of every (fixed) ray to the bodies rigid with the sensor, and their label.
     rigid: Option<(Vec<f64>, Hit)>,
-    /// The ray grid's projection, for whole-scan casts.
-    grid: grid::Grid,
+    /// Those bodies, in the mount's body frame (for the rays at a beam's edges).
+    rigid_mesh: Option<(TriMesh, Hit)>,
+    /// The ray grid's projection, for whole-scan casts (fixed patterns).
+    grid: Option<grid::Grid>,
+}
+
+/// One row's points, labels, firing times and rays without a return.
+type RowOut = (Vec<[f32; 3]>, Vec<Hit>, Vec<f32>, usize);
+
+/// Columns (or rosette points) per time slice, and the number of slices.
+fn slicing(n: usize, slices: usize) -> (usize, usize) {
+    let slices = slices.clamp(1, n.max(1));
+    let per = n.max(1).div_ceil(slices);
+    (per, n.max(1).div_ceil(per))
 }
 
 impl Lidar {
-    /// Builds the ray pattern. The config must have been validated.
+    /// Builds the ray pattern. The configuration must have been validated (`SimConfig::validate`);
+    /// one whose pattern cannot be built gives a LiDAR without rays (see [`try_new`](Self::try_new)).
     pub fn new(config: &LidarConfig) -> Self {
-        let n_az = (config.azimuth_fov_deg / config.azimuth_resolution_deg)
-            .round()
-            .max(1.0) as usize;
-        let n_el = (config.elevation_fov_deg / config.elevation_resolution_deg)
-            .round()
-            .max(1.0) as usize;
-        let mut dirs = Vec::with_capacity(n_az * n_el);
-        for j in 0..n_el {
-            let el = (-config.elevation_fov_deg / 2.0
-                + (j as f64 + 0.5) * config.elevation_resolution_deg)
-                .to_radians();
-            for i in 0..n_az {
-                let az = (-config.azimuth_fov_deg / 2.0
-                    + (i as f64 + 0.5) * config.azimuth_resolution_deg)
-                    .to_radians();
-                dirs.push(Vector3::new(
-                    el.cos() * az.cos(),
-                    el.cos() * az.sin(),
-                    el.sin(),
-                ));
-            }
-        }
+        Self::try_new(config).unwrap_or_else(|_| Self::build(config, None))
+    }
+
+    /// Builds the ray pattern, or says why it cannot (an unknown preset, a missing table).
+    pub fn try_new(config: &LidarConfig) -> Result<Self, String> {
+        Ok(Self::build(config, Some(Rays::new(config)?)))
+    }
+
+    fn build(config: &LidarConfig, rays: Option<Rays>) -> Self {
         let p = config.position;
         let mount = Isometry3::from_parts(
             Translation3::new(p[0], p[1], p[2]),
             mount_rotation(config.rpy),
         );
-        let grid = grid::Grid::new(
-            n_az,
-            n_el,
-            (
-                (-config.azimuth_fov_deg / 2.0).to_radians(),
-                config.azimuth_resolution_deg.to_radians(),
-            ),
-            (
-                (-config.elevation_fov_deg / 2.0).to_radians(),
-                config.elevation_resolution_deg.to_radians(),
-            ),
-            &dirs,
-        );
+        let rays = rays.unwrap_or_else(|| {
+            Rays::fixed(
+                Vec::new(),
+                grid::Layout {
+                    n_az: 0,
+                    az: (0.0, 1.0),
+                    rows: grid::Rows::Table(Vec::new()),
+                    shifts: Vec::new(),
+                    slices: 1,
+                },
+                Vec::new(),
+            )
+        });
+        let grid = match &rays {
+            Rays::Fixed { dirs, layout, .. }
+                if !dirs.is_empty() && config.caster != Caster::Bvh =>
+            {
+                Some(grid::Grid::new(layout, dirs))
+            }
+            _ => None,
+        };
         Self {
             config: config.clone(),
             mount,
-            dirs,
-            n_az,
+            rays,
             rigid: None,
+            rigid_mesh: None,
             grid,
         }
     }
 
-    /// Attaches a body that is rigid with the sensor (the machine's frame, given in `B` like the
-    /// mount): its range along every ray is computed once here, and scans start from it instead
-    /// of casting against it again.
-    pub fn attach_rigid(&mut self, mesh_in_base: &TriMesh, hit: Hit) {
+    /// Attaches a body that is rigid with the sensor (the machine's frame, given in the mount's
+    /// body frame like the mount): its range along every ray is computed once here, and scans
+    /// start from it instead of casting against it again. Only fixed patterns can: returns
+    /// false for the rosette, whose rays change every scan (cast the body as a target instead).
+    pub fn attach_rigid(&mut self, mesh_in_base: &TriMesh, hit: Hit) -> bool {
+        let Rays::Fixed { dirs, .. } = &self.rays else {
+            return false;
+        };
         let o = Point3::from(self.mount.translation.vector);
-        let ranges = self
-            .dirs
+        let ranges = dirs
             .iter()
             .map(|d| {
                 let dir = self.mount.rotation * d;
@@ -263,6 +318,8 @@ impl Lidar {
             })
             .collect();
         self.rigid = Some((ranges, hit));
+        self.rigid_mesh = Some((mesh_in_base.clone(), hit));
+        true
     }
 
     /// `T_BL`.
@@ -277,12 +334,84 @@ impl Lidar {
 
     /// Number of rays per scan.
     pub fn num_rays(&self) -> usize {
-        self.dirs.len()
+        match &self.rays {
+            Rays::Fixed { dirs, .. } => dirs.len(),
+            Rays::Rosette { config, .. } => config.points.max(1),
+        }
     }
 
-    /// Ray directions in `L` (row-major: elevation rows of azimuth samples).
-    pub fn directions(&self) -> &[Vector3<f64>] {
-        &self.dirs
+    /// Ray directions in `L` (row-major: elevation rows of azimuth samples); for the rosette, its
+    /// rays in the scan at scenario time 0.
+    pub fn directions(&self) -> Cow<'_, [Vector3<f64>]> {
+        match &self.rays {
+            Rays::Fixed { dirs, .. } => Cow::Borrowed(dirs),
+            Rays::Rosette { .. } => self.rays_at(0.0).0,
+        }
+    }
+
+    /// The rays of the scan at `stamp` (s) and each one's firing time after it.
+    pub fn rays_at(&self, stamp: f64) -> (Cow<'_, [Vector3<f64>]>, Cow<'_, [f64]>) {
+        match &self.rays {
+            Rays::Fixed {
+                dirs, ray_times, ..
+            } => (Cow::Borrowed(dirs), Cow::Borrowed(ray_times)),
+            Rays::Rosette {
+                config, scan_time, ..
+            } => {
+                let (d, t) = pattern::rosette(config, *scan_time, 1.0 / self.config.rate_hz, stamp);
+                (Cow::Owned(d), Cow::Owned(t))
+            }
+        }
+    }
+
+    /// The time slices of a scan: each slice's instant after the scan's (s). One slice at 0 for
+    /// a scan taken at one instant.
+    pub fn slice_times(&self) -> Vec<f64> {
+        match &self.rays {
+            Rays::Fixed {
+                layout,
+                column_times,
+                ..
+            } => {
+                let (per, n) = slicing(layout.n_az, layout.slices);
+                (0..n)
+                    .map(|s| {
+                        let cols = &column_times[(s * per).min(column_times.len())
+                            ..((s + 1) * per).min(column_times.len())];
+                        if cols.is_empty() {
+                            0.0
+                        } else {
+                            cols.iter().sum::<f64>() / cols.len() as f64
+                        }
+                    })
+                    .collect()
+            }
+            Rays::Rosette {
+                config,
+                scan_time,
+                slices,
+            } => {
+                let (per, n) = slicing(config.points, *slices);
+                (0..n)
+                    .map(|s| {
+                        let mid =
+                            (s * per) as f64 + (per.min(config.points - s * per)) as f64 / 2.0;
+                        mid / config.points as f64 * scan_time
+                    })
+                    .collect()
+            }
+        }
+    }
+
+    /// The time slice of ray `k`.
+    fn slice_of_ray(&self, k: usize) -> usize {
+        match &self.rays {
+            Rays::Fixed { layout, .. } => {
+                let n_az = layout.n_az.max(1);
+                (k % n_az) / slicing(n_az, layout.slices).0
+            }
+            Rays::Rosette { config, slices, .. } => k / slicing(config.points, *slices).0,
+        }
     }
 
     /// Exact range of one ray (in `L`) against prepared targets, without any noise: the nearest
@@ -299,39 +428,47 @@ impl Lidar {
             targets,
             (self.config.max_range, None),
         )
+        .map(|(r, h, _)| (r, h))
     }
 
     /// As [`cast_exact`](Self::cast_exact), starting from a known hit (range and label) that only
-    /// a nearer surface can replace.
+    /// a nearer surface can replace; also returns the incidence cosine of a new hit (1 when the
+    /// start stands).
     fn cast_from(
         &self,
         lidar_in_world: &Isometry3<f64>,
         dir_l: &Vector3<f64>,
         targets: &[Prepared<'_>],
         (mut best, mut label): (f64, Option<Hit>),
-    ) -> Option<(f64, Hit)> {
+    ) -> Option<(f64, Hit, f64)> {
         let origin = Point3::from(lidar_in_world.translation.vector);
         let dir = lidar_in_world.rotation * dir_l;
         let inv_dir = Vector3::new(1.0 / dir.x, 1.0 / dir.y, 1.0 / dir.z);
+        let mut cos = 1.0;
         for t in targets {
             // World bounding box first: most rays miss most bodies.
             if !slab_hit(&t.lo, &t.hi, &origin, &dir, &inv_dir, best) {
                 continue;
             }
-            let hit = if t.identity {
-                cast_ray_mesh(t.target.mesh, &origin, &dir, best)
+            let (local_dir, hit) = if t.identity {
+                (
+                    dir,
+                    cast_ray_mesh_triangle(t.target.mesh, &origin, &dir, best),
+                )
             } else {
                 let o = t.inverse * origin;
-                cast_ray_mesh(t.target.mesh, &o, &(t.inverse.rotation * dir), best)
+                let d = t.inverse.rotation * dir;
+                (d, cast_ray_mesh_triangle(t.target.mesh, &o, &d, best))
             };
-            if let Some(toi) = hit
+            if let Some((toi, tri)) = hit
                 && toi < best
             {
                 best = toi;
                 label = Some(t.target.hit);
+                cos = incidence(t.target.mesh, tri, &local_dir);
             }
         }
-        label.map(|h| (best, h))
+        label.map(|h| (best, h, cos))
     }
 
     /// Precomputes what every ray needs of the targets (inverse poses, world boxes).
@@ -359,33 +496,182 @@ impl Lidar {
         lidar_in_world: &Isometry3<f64>,
         targets: &[Target<'_>],
     ) -> Vec<Option<(f64, Hit)>> {
-        let (best, label) = self.cast_buffers(lidar_in_world, targets);
+        let views = [View {
+            lidar_in_world: *lidar_in_world,
+            targets: targets.to_vec(),
+        }];
+        let (dirs, _) = self.rays_at(0.0);
+        let (best, label, _) = self.cast_buffers(&views, &dirs, false);
         best.into_iter()
             .zip(label)
             .map(|(r, h)| h.map(|h| (r, h)))
             .collect()
     }
 
+    /// Nearest hits of the rays `dirs` in the views (each ray in its slice's view), from the
+    /// rigid bodies' ranges; with `want_cos` also the incidence cosines.
     fn cast_buffers(
         &self,
-        lidar_in_world: &Isometry3<f64>,
-        targets: &[Target<'_>],
-    ) -> (Vec<f64>, Vec<Option<Hit>>) {
+        views: &[View<'_>],
+        dirs: &[Vector3<f64>],
+        want_cos: bool,
+    ) -> (Vec<f64>, Vec<Option<Hit>>, Vec<f64>) {
         let max = self.config.max_range;
+        let n = dirs.len();
         let (mut best, mut label) = match &self.rigid {
-            Some((r, h)) => r
+            Some((r, h)) if r.len() == n => r
                 .iter()
                 .map(|&r| if r < max { (r, Some(*h)) } else { (max, None) })
                 .unzip(),
-            None => (vec![max; self.dirs.len()], vec![None; self.dirs.len()]),
+            _ => (vec![max; n], vec![None; n]),
         };
-        self.grid
-            .cast(lidar_in_world, targets, max, &mut best, &mut label);
-        (best, label)
+        let mut cos = if want_cos { vec![1.0; n] } else { Vec::new() };
+        match &self.grid {
+            Some(g) => g.cast(
+                views,
+                max,
+                &mut best,
+                &mut label,
+                want_cos.then_some(cos.as_mut_slice()),
+            ),
+            None => {
+                let prepared: Vec<Vec<Prepared<'_>>> =
+                    views.iter().map(|v| Self::prepare(&v.targets)).collect();
+                let out: Vec<(f64, Option<Hit>, f64)> = dirs
+                    .par_iter()
+                    .enumerate()
+                    .with_min_len(256)
+                    .map(|(k, d)| {
+                        let v = self.slice_of_ray(k).min(views.len() - 1);
+                        match self.cast_from(
+                            &views[v].lidar_in_world,
+                            d,
+                            &prepared[v],
+                            (best[k], label[k]),
+                        ) {
+                            Some((r, h, c)) => (r, Some(h), c),
+                            None => (max, None, 1.0),
+                        }
+                    })
+                    .collect();
+                for (k, (r, h, c)) in out.into_iter().enumerate() {
+                    best[k] = r;
+                    label[k] = h;
+                    if want_cos {
+                        cos[k] = c;
+                    }
+                }
+            }
+        }
+        (best, label, cos)
     }
 
-    /// One scan of the targets from the LiDAR at `lidar_in_world` (`T_WL`), with the sensor's
-    /// noise drawn from `(seed, key)`.
+    /// Neighbours of ray `k` in the pattern (left, right, below, above; or the previous and next
+    /// rosette points).
+    fn neighbours(&self, k: usize, n: usize) -> [Option<usize>; 4] {
+        match &self.rays {
+            Rays::Fixed { layout, .. } => {
+                let n_az = layout.n_az.max(1);
+                let (i, j) = (k % n_az, k / n_az);
+                let rows = n / n_az;
+                [
+                    (i > 0).then(|| k - 1),
+                    (i + 1 < n_az).then_some(k + 1),
+                    (j > 0).then(|| k - n_az),
+                    (j + 1 < rows).then_some(k + n_az),
+                ]
+            }
+            Rays::Rosette { .. } => [
+                (k > 0).then(|| k - 1),
+                (k + 1 < n).then_some(k + 1),
+                None,
+                None,
+            ],
+        }
+    }
+
+    /// Beam divergence: rays whose range jumps against a neighbour's are cast again at the
+    /// beam's four edges (half the divergence off the axis, in azimuth and in elevation) and
+    /// return the mean of the hit ranges weighted by 1 / r^2 (the centre counting twice): points
+    /// between an edge and what is behind it, and objects that look wider than they are.
+    fn mix_edges(
+        &self,
+        views: &[View<'_>],
+        dirs: &[Vector3<f64>],
+        best: &mut [f64],
+        label: &mut [Option<Hit>],
+    ) {
+        let c = &self.config;
+        let half = c.beam_divergence_mrad * 1e-3 / 2.0;
+        let max = c.max_range;
+        let n = dirs.len();
+        let range = |k: usize| if label[k].is_some() { best[k] } else { max };
+        let edges: Vec<usize> = (0..n)
+            .filter(|&k| {
+                self.neighbours(k, n)
+                    .iter()
+                    .flatten()
+                    .any(|&m| (range(k) - range(m)).abs() > c.mixed_pixel_min_jump)
+            })
+            .collect();
+        if edges.is_empty() {
+            return;
+        }
+        let prepared: Vec<Vec<Prepared<'_>>> =
+            views.iter().map(|v| Self::prepare(&v.targets)).collect();
+        let mixed: Vec<(usize, Option<(f64, Hit)>)> = edges
+            .par_iter()
+            .map(|&k| {
+                let d = dirs[k];
+                let v = self.slice_of_ray(k).min(views.len() - 1);
+                let side = Vector3::z().cross(&d);
+                let side = if side.norm() > 1e-9 {
+                    side.normalize()
+                } else {
+                    Vector3::y()
+                };
+                let up = d.cross(&side);
+                let mut sum_w = 0.0;
+                let mut sum_wr = 0.0;
+                let mut strongest: Option<(f64, Hit)> = None;
+                let mut add = |r: f64, h: Hit, weight: f64| {
+                    let w = weight / (r * r).max(1e-6);
+                    sum_w += w;
+                    sum_wr += w * r;
+                    if strongest.is_none_or(|s| w > s.0) {
+                        strongest = Some((w, h));
+                    }
+                };
+                if let Some(h) = label[k] {
+                    add(best[k], h, 2.0);
+                }
+                for off in [side * half, -side * half, up * half, -up * half] {
+                    let sub = (d + off).normalize();
+                    let rigid = self.rigid_mesh.as_ref().and_then(|(m, h)| {
+                        let o = Point3::from(self.mount.translation.vector);
+                        cast_ray_mesh(m, &o, &(self.mount.rotation * sub), max)
+                            .map(|r| (r, Some(*h)))
+                    });
+                    let start = rigid.unwrap_or((max, None));
+                    if let Some((r, h, _)) =
+                        self.cast_from(&views[v].lidar_in_world, &sub, &prepared[v], start)
+                    {
+                        add(r, h, 1.0);
+                    }
+                }
+                (k, strongest.map(|(_, h)| (sum_wr / sum_w, h)))
+            })
+            .collect();
+        for (k, m) in mixed {
+            if let Some((r, h)) = m {
+                best[k] = r;
+                label[k] = Some(h);
+            }
+        }
+    }
+
+    /// One scan of the targets from the LiDAR at `lidar_in_world` (`T_WL`), all rays at one
+    /// instant, with the sensor's noise drawn from `(seed, key)`.
     pub fn scan(
         &self,
         lidar_in_world: &Isometry3<f64>,
@@ -394,65 +680,157 @@ impl Lidar {
         key: i64,
         stamp: f64,
     ) -> Frame {
+        let views = [View {
+            lidar_in_world: *lidar_in_world,
+            targets: targets.to_vec(),
+        }];
+        self.scan_views(&views, seed, key, stamp)
+    }
+
+    /// One scan whose time slices see the views (one per [`slice_times`](Self::slice_times)
+    /// entry, or one for the whole scan), with the sensor's noise drawn from `(seed, key)`.
+    pub fn scan_views(&self, views: &[View<'_>], seed: u64, key: i64, stamp: f64) -> Frame {
         let c = &self.config;
-        let (best, label) = self.cast_buffers(lidar_in_world, targets);
+        let (dirs, times) = self.rays_at(stamp);
+        let want_cos = c.dropout_range_50 > 0.0;
+        let (mut best, mut label, cos) = self.cast_buffers(views, &dirs, want_cos);
+        if c.beam_divergence_mrad > 0.0 {
+            self.mix_edges(views, &dirs, &mut best, &mut label);
+        }
+        let row_len = match &self.rays {
+            Rays::Fixed { layout, .. } => layout.n_az.max(1),
+            Rays::Rosette { .. } => 1024,
+        };
         let no_dust_below = (-c.dust_density * c.dust_max_range).exp() * (1.0 - 1e-9);
-        let rows: Vec<(Vec<[f32; 3]>, Vec<Hit>, usize)> = self
-            .dirs
-            .par_chunks(self.n_az)
-            .zip(best.par_chunks(self.n_az))
-            .zip(label.par_chunks(self.n_az))
+        let extra = want_cos || c.return_mode == ReturnMode::Dual;
+        let rows: Vec<RowOut> = dirs
+            .par_chunks(row_len)
+            .zip(best.par_chunks(row_len))
+            .zip(label.par_chunks(row_len))
+            .zip(times.par_chunks(row_len))
             .enumerate()
-            .map(|(row, ((dirs, best), label))| {
+            .map(|(row, (((dirs, best), label), times))| {
                 let mut rng = ChaCha8Rng::seed_from_u64(hash(&[seed, key as u64, row as u64]));
+                // Draws of the optional features, apart so the default's stay as they were.
+                let mut rng2 = extra
+                    .then(|| ChaCha8Rng::seed_from_u64(hash(&[seed, key as u64, row as u64, 2])));
                 let mut pts = Vec::with_capacity(dirs.len());
                 let mut hits = Vec::with_capacity(dirs.len());
+                let mut ts = Vec::with_capacity(dirs.len());
                 let mut none = 0;
-                for ((d, &r), &h) in dirs.iter().zip(best).zip(label) {
-                    // Fixed number of draws per ray keeps rays independent of each other's outcome.
+                if !extra && c.return_mode == ReturnMode::First {
+                    // The plain sensor (first returns, no incidence dropout): one return a ray.
+                    for (((d, &r), &h), &t) in dirs.iter().zip(best).zip(label).zip(times) {
+                        // Fixed number of draws per ray keeps rays independent of each other's
+                        // outcome.
+                        let u_drop: f64 = rng.random();
+                        let u_dust: f64 = rng.random();
+                        let n: f64 = StandardNormal.sample(&mut rng);
+                        let surface = h.map(|h| (r, h));
+                        let reach = surface.map_or(c.max_range, |(r, _)| r);
+                        let mut ret = surface;
+                        // Distance to the first dust particle: exponential with rate
+                        // dust_density, dd = -ln(1 - u) / density. It is beyond dust_max_range
+                        // whenever 1 - u is below exp(-density dust_max_range) (with a margin far
+                        // above rounding), so the logarithm is only taken for the few rays that
+                        // may see dust.
+                        if c.dust_density > 0.0 && 1.0 - u_dust >= no_dust_below {
+                            let dd = -(1.0 - u_dust).ln() / c.dust_density;
+                            if dd < reach.min(c.dust_max_range) {
+                                ret = Some((dd, Hit::Dust));
+                            }
+                        }
+                        match ret {
+                            Some((r, h)) if u_drop >= c.dropout => {
+                                let r = r + c.range_noise * n;
+                                if r >= c.min_range && r <= c.max_range {
+                                    let p = d * r;
+                                    pts.push([p.x as f32, p.y as f32, p.z as f32]);
+                                    hits.push(h);
+                                    ts.push(t as f32);
+                                } else {
+                                    none += 1;
+                                }
+                            }
+                            _ => none += 1,
+                        }
+                    }
+                    return (pts, hits, ts, none);
+                }
+                // Every feature: the same draws first, then the optional ones from `rng2`.
+                for (k, (((d, &r), &h), &t)) in
+                    dirs.iter().zip(best).zip(label).zip(times).enumerate()
+                {
                     let u_drop: f64 = rng.random();
                     let u_dust: f64 = rng.random();
                     let n: f64 = StandardNormal.sample(&mut rng);
-                    let surface = h.map(|h| (r, h));
+                    let mut surface = h.map(|h| (r, h));
                     let reach = surface.map_or(c.max_range, |(r, _)| r);
-                    let mut ret = surface;
-                    // Distance to the first dust particle: exponential with rate dust_density,
-                    // dd = -ln(1 - u) / density. It is beyond dust_max_range whenever 1 - u is
-                    // below exp(-density dust_max_range) (with a margin far above rounding), so
-                    // the logarithm is only taken for the few rays that may see dust.
+                    let mut dust = None;
                     if c.dust_density > 0.0 && 1.0 - u_dust >= no_dust_below {
                         let dd = -(1.0 - u_dust).ln() / c.dust_density;
                         if dd < reach.min(c.dust_max_range) {
-                            ret = Some((dd, Hit::Dust));
+                            dust = Some((dd, Hit::Dust));
                         }
                     }
-                    match ret {
-                        Some((r, h)) if u_drop >= c.dropout => {
-                            let r = r + c.range_noise * n;
+                    if let Some(g) = rng2.as_mut() {
+                        let u_energy: f64 = g.random();
+                        if want_cos && let Some((r, _)) = surface {
+                            let r50 = c.dropout_range_50 * cos[row * row_len + k].sqrt();
+                            let p = 1.0 / (1.0 + (r / r50.max(1e-9)).powf(c.dropout_sharpness));
+                            if u_energy >= p {
+                                surface = None;
+                            }
+                        }
+                    }
+                    let (first, second) = match c.return_mode {
+                        ReturnMode::First => (dust.or(surface), None),
+                        ReturnMode::Last => (surface.or(dust), None),
+                        ReturnMode::Dual => match (dust, surface) {
+                            (Some(a), Some(b)) => (Some(a), Some(b)),
+                            (a, b) => (a.or(b), None),
+                        },
+                    };
+                    let mut emitted = false;
+                    if u_drop >= c.dropout {
+                        let mut emit = |r: f64, h: Hit| {
                             if r >= c.min_range && r <= c.max_range {
                                 let p = d * r;
                                 pts.push([p.x as f32, p.y as f32, p.z as f32]);
                                 hits.push(h);
-                            } else {
-                                none += 1;
+                                ts.push(t as f32);
+                                emitted = true;
                             }
+                        };
+                        if let Some((r, h)) = first {
+                            emit(r + c.range_noise * n, h);
                         }
-                        _ => none += 1,
+                        if let Some((r, h)) = second {
+                            let n2: f64 = rng2.as_mut().map_or(0.0, |g| StandardNormal.sample(g));
+                            emit(r + c.range_noise * n2, h);
+                        }
+                    }
+                    if !emitted {
+                        none += 1;
                     }
                 }
-                (pts, hits, none)
+                (pts, hits, ts, none)
             })
             .collect();
         let mut frame = Frame {
+            sensor: c.id.clone(),
             stamp,
-            points: Vec::with_capacity(self.dirs.len()),
-            hits: Vec::with_capacity(self.dirs.len()),
-            rays: self.dirs.len(),
+            sensor_stamp: stamp + c.clock_offset_s,
+            points: Vec::with_capacity(dirs.len()),
+            hits: Vec::with_capacity(dirs.len()),
+            times: Vec::with_capacity(dirs.len()),
+            rays: dirs.len(),
             no_return: 0,
         };
-        for (p, h, n) in rows {
+        for (p, h, t, n) in rows {
             frame.points.extend(p);
             frame.hits.extend(h);
+            frame.times.extend(t);
             frame.no_return += n;
         }
         frame

@@ -7,11 +7,12 @@
 use nalgebra::{Isometry3, Point3, UnitQuaternion};
 
 use crate::SimError;
+use crate::config::Body;
 use crate::config::{PlanarPose, SimConfig};
 use crate::inclinometer::{self, InclinationSample};
 use crate::key::KeyPath;
 use crate::lhd::{LhdModel, LhdPoses, MachineState};
-use crate::lidar::{Frame, Hit, Lidar, Target};
+use crate::lidar::{Frame, Hit, Lidar, Target, View};
 use crate::noise::hash;
 use crate::scenario::{PoseFrame, Scenario, WorldState};
 use crate::scene::Scene;
@@ -65,7 +66,19 @@ pub struct Simulation {
     scene: Scene,
     lhd: LhdModel,
     truck: TruckModel,
-    lidar: Lidar,
+    /// The LiDARs: `[lidar]` first, then `[[lidars]]`.
+    lidars: Vec<Lidar>,
+    /// Per LiDAR: the machine's frames it must cast (those not rigid with it), with their labels.
+    moving_frames: Vec<Vec<MachineFrame>>,
+}
+
+/// One of the machine's frames, cast as a moving body by a LiDAR it is not rigid with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum MachineFrame {
+    Front,
+    Rear,
+    /// Both (the rosette: nothing is rigid with its changing rays; no articulation).
+    Chassis,
 }
 
 impl Simulation {
@@ -77,13 +90,41 @@ impl Simulation {
         let lhd = LhdModel::new(&config.lhd)?;
         let truck = TruckModel::new(&config.truck, hash(&[config.scene.seed, 6]))?;
         check_truck_on_the_floor(&scenario, &truck)?;
-        let mut lidar = Lidar::new(&config.lidar);
-        // The front and rear frames move with the sensor: their returns are the same every scan.
-        // An articulating machine's rear frame does not: it is cast like the other bodies.
-        if scenario.articulates() {
-            lidar.attach_rigid(&lhd.front_frame, Hit::Chassis);
-        } else {
-            lidar.attach_rigid(&lhd.chassis, Hit::Chassis);
+        let articulates = scenario.articulates();
+        let mut lidars = Vec::new();
+        let mut moving_frames = Vec::new();
+        for (i, c) in config.sensors()?.iter().enumerate() {
+            let mut lidar = Lidar::try_new(c).map_err(|m| SimError::ConfigValue {
+                key: if i == 0 {
+                    KeyPath::dotted("lidar")
+                } else {
+                    KeyPath::default().key("lidars").index(i - 1)
+                },
+                message: m,
+            })?;
+            // The frame the sensor is on moves with it: its returns are the same every scan
+            // (both frames when the machine does not articulate). The other frame of an
+            // articulating machine is cast like the other bodies; so is everything for the
+            // rosette, whose rays change from scan to scan.
+            let (rigid, other, frame) = match (articulates, c.body) {
+                (false, _) => (&lhd.chassis, None, MachineFrame::Chassis),
+                (true, Body::Front) => (
+                    &lhd.front_frame,
+                    Some(MachineFrame::Rear),
+                    MachineFrame::Front,
+                ),
+                (true, Body::Rear) => (
+                    &lhd.rear_frame,
+                    Some(MachineFrame::Front),
+                    MachineFrame::Rear,
+                ),
+            };
+            let mut moving: Vec<MachineFrame> = other.into_iter().collect();
+            if !lidar.attach_rigid(rigid, Hit::Chassis) {
+                moving.insert(0, frame);
+            }
+            lidars.push(lidar);
+            moving_frames.push(moving);
         }
         Ok(Self {
             config,
@@ -92,7 +133,8 @@ impl Simulation {
             scene,
             lhd,
             truck,
-            lidar,
+            lidars,
+            moving_frames,
         })
     }
 
@@ -126,9 +168,14 @@ impl Simulation {
         &self.truck
     }
 
-    /// The LiDAR model.
+    /// The first LiDAR (`[lidar]`).
     pub fn lidar(&self) -> &Lidar {
-        &self.lidar
+        &self.lidars[0]
+    }
+
+    /// Every LiDAR: `[lidar]` first, then `[[lidars]]` in order.
+    pub fn lidars(&self) -> &[Lidar] {
+        &self.lidars
     }
 
     /// Scenario length, s.
@@ -184,48 +231,98 @@ impl Simulation {
         w.machine.base_pose().inverse() * truck_pose_3d(&w.truck, &w.truck_attitude)
     }
 
-    /// `T_WL` at `t`.
+    /// `T_WL` of the first LiDAR at `t`.
     pub fn lidar_in_world(&self, t: f64) -> Isometry3<f64> {
-        self.state_at(t).base_pose() * self.lidar.mount()
+        self.sensor_in_world(0, &self.world_at(t))
     }
 
-    /// Scan period, s.
+    /// `T_WL` of LiDAR `i` in the state `w`.
+    pub fn sensor_in_world(&self, i: usize, w: &WorldState) -> Isometry3<f64> {
+        let lidar = &self.lidars[i];
+        let poses = self.lhd.poses(&w.machine);
+        match lidar.config().body {
+            Body::Front => poses.base * lidar.mount(),
+            Body::Rear => poses.rear * lidar.mount(),
+        }
+    }
+
+    /// Scan period of the first LiDAR, s.
     pub fn lidar_period(&self) -> f64 {
         1.0 / self.config.lidar.rate_hz
     }
 
-    /// The scan captured at scenario time `t` (all rays at that instant). Its noise depends only on
+    /// The first LiDAR's scan captured at scenario time `t`. Its noise depends only on
     /// `(seed, t rounded to the microsecond)`.
     pub fn lidar_frame(&self, t: f64) -> Frame {
         self.lidar_frame_keyed(t, (t * 1e6).round() as i64)
     }
 
-    /// The scan at scenario time `t` with its noise drawn from `(seed, noise_key)`; a publisher
-    /// that loops a scenario keys each scan by its wall-clock stamp so loops differ.
+    /// The first LiDAR's scan at scenario time `t` with its noise drawn from `(seed, noise_key)`;
+    /// a publisher that loops a scenario keys each scan by its wall-clock stamp so loops differ.
     pub fn lidar_frame_keyed(&self, t: f64, noise_key: i64) -> Frame {
-        let w = self.world_at(t);
-        let poses = self.lhd.poses(&w.machine);
-        self.lidar.scan(
-            &(poses.base * self.lidar.mount()),
-            &self.lidar_targets(&w),
-            self.seed,
-            noise_key,
-            t,
-        )
+        self.sensor_frame_keyed(0, t, noise_key)
     }
 
-    /// Noise-free nearest hit (range, label) of every ray of the scan at `t`, row-major: what
-    /// the surfaces alone return, before dust, dropouts, range noise and the range limits.
+    /// LiDAR `i`'s scan captured at scenario time `t` (its rays from `t` on when they fire over
+    /// time): points in that sensor's frame, its id, its stamp with its clock offset, each
+    /// point's firing time. Noise from `(seed of sensor i, t to the microsecond)`.
+    pub fn sensor_frame(&self, i: usize, t: f64) -> Frame {
+        self.sensor_frame_keyed(i, t, (t * 1e6).round() as i64)
+    }
+
+    /// Every LiDAR's scan at `t`.
+    pub fn lidar_frames(&self, t: f64) -> Vec<Frame> {
+        (0..self.lidars.len())
+            .map(|i| self.sensor_frame(i, t))
+            .collect()
+    }
+
+    /// LiDAR `i`'s scan at `t` with its noise drawn from `(seed of sensor i, noise_key)`; the
+    /// first sensor's seed is the simulation's, the others' are derived from it.
+    pub fn sensor_frame_keyed(&self, i: usize, t: f64, noise_key: i64) -> Frame {
+        let lidar = &self.lidars[i];
+        let views = self.views(i, t);
+        let seed = if i == 0 {
+            self.seed
+        } else {
+            hash(&[self.seed, i as u64, 0x5e45])
+        };
+        lidar.scan_views(&views, seed, noise_key, t)
+    }
+
+    /// The time slices' views of LiDAR `i`'s scan at `t`: the sensor and the bodies at each
+    /// slice's instant.
+    pub fn views(&self, i: usize, t: f64) -> Vec<View<'_>> {
+        self.lidars[i]
+            .slice_times()
+            .into_iter()
+            .map(|dt| {
+                let w = self.world_at(t + dt);
+                View {
+                    lidar_in_world: self.sensor_in_world(i, &w),
+                    targets: self.sensor_targets(i, &w),
+                }
+            })
+            .collect()
+    }
+
+    /// Noise-free nearest hit (range, label) of every ray of the first LiDAR's scan at `t`,
+    /// row-major, all rays at `t`: what the surfaces alone return, before dust, dropouts, range
+    /// noise and the range limits.
     pub fn lidar_exact(&self, t: f64) -> Vec<Option<(f64, Hit)>> {
         let w = self.world_at(t);
-        let poses = self.lhd.poses(&w.machine);
-        self.lidar
-            .cast_scan(&(poses.base * self.lidar.mount()), &self.lidar_targets(&w))
+        self.lidars[0].cast_scan(&self.sensor_in_world(0, &w), &self.lidar_targets(&w))
     }
 
-    /// The moving and static meshes the rays are cast against, nearest first, in the state `w`
-    /// (the chassis, rigid with the sensor, is cast once at start-up and is not among them).
+    /// The first LiDAR's targets in the state `w` (see [`sensor_targets`](Self::sensor_targets)).
     pub fn lidar_targets(&self, w: &WorldState) -> Vec<Target<'_>> {
+        self.sensor_targets(0, w)
+    }
+
+    /// The moving and static meshes LiDAR `i`'s rays are cast against, nearest first, in the
+    /// state `w` (the frames rigid with the sensor are cast once at start-up and are not among
+    /// them).
+    pub fn sensor_targets(&self, i: usize, w: &WorldState) -> Vec<Target<'_>> {
         let poses = self.lhd.poses(&w.machine);
         let id = Isometry3::identity();
         let mut targets = vec![
@@ -262,10 +359,15 @@ impl Simulation {
                 hit: Hit::Tunnel,
             });
         }
-        if self.scenario.articulates() {
+        for f in &self.moving_frames[i] {
+            let (mesh, pose) = match f {
+                MachineFrame::Front => (&self.lhd.front_frame, poses.base),
+                MachineFrame::Rear => (&self.lhd.rear_frame, poses.rear),
+                MachineFrame::Chassis => (&self.lhd.chassis, poses.base),
+            };
             targets.push(Target {
-                mesh: &self.lhd.rear_frame,
-                pose: poses.rear,
+                mesh,
+                pose,
                 hit: Hit::Chassis,
             });
         }
@@ -301,7 +403,12 @@ impl Simulation {
 
     /// LiDAR scan period, whole microseconds.
     pub fn lidar_period_us(&self) -> i64 {
-        ((1e6 / self.config.lidar.rate_hz).round() as i64).max(1)
+        self.sensor_period_us(0)
+    }
+
+    /// LiDAR `i`'s scan period, whole microseconds.
+    pub fn sensor_period_us(&self, i: usize) -> i64 {
+        ((1e6 / self.lidars[i].config().rate_hz).round() as i64).max(1)
     }
 
     /// The latest inclinometer sample at `t`.

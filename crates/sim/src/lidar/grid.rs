@@ -22,11 +22,84 @@
 //! Determinism: triangles are binned to bands of rows in a fixed order (target, sector,
 //! triangle), each band is processed by one task in that order, and a hit replaces the current
 //! one only when strictly nearer, so the result does not depend on the thread count.
+//!
+//! The same trick serves the spinning multi-beam patterns: their rows (beams) are at arbitrary
+//! elevations (found by bisection instead of by division) and each row's rays may be turned by
+//! its own azimuth offset (a shift of the row's column coordinates, applied per row). And scans
+//! whose rays fire over time: the columns are split into time slices, each slice a sector cast
+//! from the sensor and bodies posed at its own instant ([`View`] per slice).
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use rayon::prelude::*;
 
 use super::{Hit, Target};
+
+/// The sensor and the bodies at one instant, as one time slice of a scan sees them.
+#[derive(Clone, Debug)]
+pub struct View<'a> {
+    /// `T_WL` at the slice's instant.
+    pub lidar_in_world: Isometry3<f64>,
+    /// The bodies at that instant (the same bodies in the same order in every view of a scan).
+    pub targets: Vec<Target<'a>>,
+}
+
+/// The rows of a grid: uniform elevations, or a table of them (ascending).
+#[derive(Clone, Debug)]
+pub(crate) enum Rows {
+    /// `n` rows at `el0 + (j + 0.5) el_step`.
+    Uniform { n: usize, el0: f64, el_step: f64 },
+    /// Rows at these elevations (ascending), rad.
+    Table(Vec<f64>),
+}
+
+impl Rows {
+    fn len(&self) -> usize {
+        match self {
+            Rows::Uniform { n, .. } => *n,
+            Rows::Table(t) => t.len(),
+        }
+    }
+
+    fn elevation(&self, j: usize) -> f64 {
+        match self {
+            Rows::Uniform { el0, el_step, .. } => el0 + (j as f64 + 0.5) * el_step,
+            Rows::Table(t) => t[j],
+        }
+    }
+
+    /// Rows (inclusive) whose elevations lie in `[lo, hi]` (rad), or `None`.
+    fn between(&self, lo: f64, hi: f64) -> Option<(usize, usize)> {
+        match self {
+            Rows::Uniform { n, el0, el_step } => {
+                let row = |el: f64| (el - el0) / el_step - 0.5;
+                let j0 = ceil_in(row(lo), 0, n - 1);
+                let j1 = floor_in(row(hi), 0, n - 1);
+                (j0 <= j1).then_some((j0 as usize, j1 as usize))
+            }
+            Rows::Table(t) => {
+                let j0 = t.partition_point(|&e| e < lo);
+                let j1 = t.partition_point(|&e| e <= hi);
+                (j0 < j1).then(|| (j0, j1 - 1))
+            }
+        }
+    }
+}
+
+/// What a grid looks like: columns, rows, per-row column shifts, time slices.
+#[derive(Clone, Debug)]
+pub(crate) struct Layout {
+    /// Number of columns.
+    pub n_az: usize,
+    /// Azimuth of column 0's lower edge and the column width, rad.
+    pub az: (f64, f64),
+    /// The rows.
+    pub rows: Rows,
+    /// Per-row azimuth offsets in columns (ray `(i, j)` is at column coordinate `i + shift[j]`);
+    /// empty for none.
+    pub shifts: Vec<f64>,
+    /// Number of time slices the columns are split into (1: one instant for the whole scan).
+    pub slices: usize,
+}
 
 /// Triangles are clipped to `x >= DELTA` in the sector frame before projection, m. Only a surface
 /// within ~DELTA / cos(60 deg) / cos(el) of the optical centre could be missed.
@@ -43,6 +116,8 @@ const BAND_ROWS: usize = 4;
 pub(crate) struct Sector {
     /// First and last column.
     cols: (usize, usize),
+    /// The time slice (view) its columns belong to.
+    slice: usize,
     /// `R_SL`: the LiDAR frame into the sector frame (rotation about z by minus `az_c`).
     to_sector: nalgebra::UnitQuaternion<f64>,
     /// Sector's middle azimuth in `L`, rad.
@@ -62,9 +137,10 @@ pub(crate) struct Grid {
     /// Azimuth of column 0's lower edge and column width, rad.
     az0: f64,
     az_step: f64,
-    /// Elevation of row 0's lower edge and row height, rad.
-    el0: f64,
-    el_step: f64,
+    rows: Rows,
+    /// Per-row column shifts (empty: none), and their extremes.
+    shifts: Vec<f64>,
+    shift_range: (f64, f64),
     sectors: Vec<Sector>,
     /// Ray directions in their sector's frame, row-major like the LiDAR's.
     dirs: Vec<Vector3<f64>>,
@@ -126,7 +202,7 @@ fn floor_in(x: f64, lo: usize, hi: usize) -> isize {
 /// `BEHIND`, `LEFT`, `RIGHT`, `BELOW`, `ABOVE`), and in front of the sensor its projection
 /// `(u, w)` and the column coordinate of `u`.
 #[derive(Clone, Copy, Debug, Default)]
-struct View {
+struct Seen {
     code: u8,
     u: f64,
     w: f64,
@@ -139,7 +215,8 @@ const RIGHT: u8 = 4;
 const BELOW: u8 = 8;
 const ABOVE: u8 = 16;
 
-/// A triangle's candidate rays: columns `i0..=i1`, rows `j0..=j1`.
+/// A triangle's candidate rays: columns `i0..=i1`, rows `j0..=j1` (with per-row shifts, row
+/// `j`'s columns are those whose coordinate `i + shift[j]` lies in `[c0, c1]`).
 #[derive(Clone, Copy, Debug)]
 struct Record {
     /// Index into the projected meshes.
@@ -149,6 +226,8 @@ struct Record {
     i1: u32,
     j0: u32,
     j1: u32,
+    c0: f64,
+    c1: f64,
 }
 
 /// One target's vertices in one sector's frame.
@@ -157,43 +236,70 @@ struct Projected<'a> {
     /// Vertices in `S`.
     verts: Vec<Point3<f64>>,
     hit: Hit,
+    /// The sector's columns.
+    cols: (usize, usize),
 }
 
 impl Grid {
-    /// The grid of `n_az x n_el` rays at azimuths `az0 + (i + 0.5) az_step` and elevations
-    /// `el0 + (j + 0.5) el_step` (rad), with their directions in `L` (row-major).
-    pub(crate) fn new(
-        n_az: usize,
-        n_el: usize,
-        (az0, az_step): (f64, f64),
-        (el0, el_step): (f64, f64),
-        dirs_l: &[Vector3<f64>],
-    ) -> Self {
-        let span = (n_az as f64 * az_step).to_degrees();
-        let n_sec = ((span / 120.0).ceil() as usize).clamp(1, n_az);
-        let per = n_az.div_ceil(n_sec);
-        let mut sectors = Vec::new();
+    /// The grid of a layout, with its rays' directions in `L` (row-major: row `j`'s column `i` is
+    /// at `j * n_az + i`).
+    pub(crate) fn new(layout: &Layout, dirs_l: &[Vector3<f64>]) -> Self {
+        let n_az = layout.n_az;
+        let n_el = layout.rows.len();
+        let (az0, az_step) = layout.az;
+        let plain = layout.shifts.is_empty() && matches!(layout.rows, Rows::Uniform { .. });
+        let slices = layout.slices.clamp(1, n_az);
+        let slice_cols = n_az.div_ceil(slices);
         let az = |i: usize| az0 + (i as f64 + 0.5) * az_step;
-        let mut first = 0;
-        while first < n_az {
-            let last = (first + per - 1).min(n_az - 1);
-            let az_c = 0.5 * (az(first) + az(last));
-            let widen = |u: f64| u + PAD * (1.0 + u.abs());
-            let (u_lo, u_hi) = ((az(first) - az_c).tan(), (az(last) - az_c).tan());
-            let (u0, u1) = (-widen(-u_lo), widen(u_hi));
-            // w = tan(el) / cos(phi): largest in magnitude at the widest column when el != 0.
-            let stretch = (1.0 + u0.abs().max(u1.abs()).powi(2)).sqrt();
-            let (el_lo, el_hi) = (el0 + 0.5 * el_step, el0 + (n_el as f64 - 0.5) * el_step);
-            let w1 = el_hi.tan() * if el_hi > 0.0 { stretch } else { 1.0 };
-            let w0 = el_lo.tan() * if el_lo < 0.0 { stretch } else { 1.0 };
-            sectors.push(Sector {
-                cols: (first, last),
-                to_sector: nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -az_c),
-                az_c,
-                u_range: (u0, u1),
-                w_range: (-widen(-w0), widen(w1)),
-            });
-            first = last + 1;
+        let widen = |u: f64| u + PAD * (1.0 + u.abs());
+        let mut sectors = Vec::new();
+        for slice in 0..slices {
+            let (s0, s1) = (slice * slice_cols, ((slice + 1) * slice_cols).min(n_az));
+            if s0 >= s1 {
+                break;
+            }
+            let span = ((s1 - s0) as f64 * az_step).to_degrees();
+            let n_sec = ((span / 120.0).ceil() as usize).clamp(1, s1 - s0);
+            let per = (s1 - s0).div_ceil(n_sec);
+            let mut first = s0;
+            while first < s1 {
+                let last = (first + per - 1).min(s1 - 1);
+                let az_c = 0.5 * (az(first) + az(last));
+                let to_sector =
+                    nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -az_c);
+                let (u_range, w_range) = if plain {
+                    let (u_lo, u_hi) = ((az(first) - az_c).tan(), (az(last) - az_c).tan());
+                    let (u0, u1) = (-widen(-u_lo), widen(u_hi));
+                    // w = tan(el) / cos(phi): largest in magnitude at the widest column when
+                    // el != 0.
+                    let stretch = (1.0 + u0.abs().max(u1.abs()).powi(2)).sqrt();
+                    let (el_lo, el_hi) =
+                        (layout.rows.elevation(0), layout.rows.elevation(n_el - 1));
+                    let w1 = el_hi.tan() * if el_hi > 0.0 { stretch } else { 1.0 };
+                    let w0 = el_lo.tan() * if el_lo < 0.0 { stretch } else { 1.0 };
+                    ((u0, u1), (-widen(-w0), widen(w1)))
+                } else {
+                    // Bounds from the sector's rays themselves (shifted rows, tabled elevations).
+                    let (mut u0, mut u1, mut w0, mut w1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+                    for j in 0..n_el {
+                        for i in first..=last {
+                            let d = to_sector * dirs_l[j * n_az + i];
+                            let (u, w) = (d.y / d.x, d.z / d.x);
+                            (u0, u1, w0, w1) = (u0.min(u), u1.max(u), w0.min(w), w1.max(w));
+                        }
+                    }
+                    ((-widen(-u0), widen(u1)), (-widen(-w0), widen(w1)))
+                };
+                sectors.push(Sector {
+                    cols: (first, last),
+                    slice,
+                    to_sector,
+                    az_c,
+                    u_range,
+                    w_range,
+                });
+                first = last + 1;
+            }
         }
         let mut dirs = dirs_l.to_vec();
         for s in &sectors {
@@ -204,48 +310,59 @@ impl Grid {
                 }
             }
         }
+        let shift_range = layout
+            .shifts
+            .iter()
+            .fold((0.0f64, 0.0f64), |(a, b), &x| (a.min(x), b.max(x)));
         Self {
             n_az,
             n_el,
             az0,
             az_step,
-            el0,
-            el_step,
+            rows: layout.rows.clone(),
+            shifts: layout.shifts.clone(),
+            shift_range,
             sectors,
             dirs,
         }
     }
 
-    /// Nearest hit of every ray (row-major) among `targets`, into `best` and `label`: they come in
-    /// holding each ray's current range (e.g. `max_range`) and label, and a ray's entry is
-    /// replaced only by a strictly nearer surface. Triangles farther than `max_range` are culled.
+    /// Nearest hit of every ray (row-major) among the views' targets (each sector cast in the
+    /// view of its time slice; one view: the whole scan at one instant), into `best` and
+    /// `label`, and with `cos` the cosine of the incidence angle of the hit: they come in holding
+    /// each ray's current range (e.g. `max_range`) and label, and a ray's entry is replaced only
+    /// by a strictly nearer surface. Triangles farther than `max_range` are culled.
     pub(crate) fn cast(
         &self,
-        lidar_in_world: &Isometry3<f64>,
-        targets: &[Target<'_>],
+        views: &[View<'_>],
         max_range: f64,
         best: &mut [f64],
         label: &mut [Option<Hit>],
+        cos: Option<&mut [f64]>,
     ) {
-        let world_to_l = lidar_in_world.inverse();
+        let world_to_l: Vec<Isometry3<f64>> =
+            views.iter().map(|v| v.lidar_in_world.inverse()).collect();
+        let n_targets = views.first().map_or(0, |v| v.targets.len());
         let mut projected = Vec::new();
         // Candidate rays of every triangle, in (target, sector, triangle) order.
         let mut records: Vec<Record> = Vec::new();
-        for t in targets {
-            let to_l = world_to_l * t.pose;
+        for ti in 0..n_targets {
             for s in &self.sectors {
+                let v = s.slice.min(views.len() - 1);
+                let t = &views[v].targets[ti];
+                let to_l = world_to_l[v] * t.pose;
                 let to_s = Isometry3::from_parts(
                     (s.to_sector * to_l.translation.vector).into(),
                     s.to_sector * to_l.rotation,
                 );
-                let (verts, views): (Vec<Point3<f64>>, Vec<View>) = t
+                let (verts, seen): (Vec<Point3<f64>>, Vec<Seen>) = t
                     .mesh
                     .vertices()
                     .par_iter()
                     .with_min_len(4096)
                     .map(|v| {
                         let p = to_s * v;
-                        (p, self.view(s, &p))
+                        (p, self.seen(s, &p))
                     })
                     .unzip();
                 let m = projected.len() as u32;
@@ -257,13 +374,15 @@ impl Grid {
                         let mut out = Vec::new();
                         for (n, t) in tris.iter().enumerate() {
                             let n = (c * 4096 + n) as u32;
-                            let v = t.map(|k| &views[k as usize]);
+                            let v = t.map(|k| &seen[k as usize]);
                             if v[0].code & v[1].code & v[2].code != 0 {
                                 // All three corners outside one plane of the view.
                                 continue;
                             }
                             let tri = t.map(|k| verts[k as usize]);
-                            if let Some((i0, i1, j0, j1)) = self.footprint(s, &tri, v, max_range) {
+                            if let Some((i0, i1, j0, j1, c0, c1)) =
+                                self.footprint(s, &tri, v, max_range)
+                            {
                                 out.push(Record {
                                     mesh: m,
                                     tri: n,
@@ -271,6 +390,8 @@ impl Grid {
                                     i1,
                                     j0,
                                     j1,
+                                    c0,
+                                    c1,
                                 });
                             }
                         }
@@ -282,6 +403,7 @@ impl Grid {
                     indices,
                     verts,
                     hit: t.hit,
+                    cols: s.cols,
                 });
             }
         }
@@ -294,64 +416,124 @@ impl Grid {
             }
         }
         let band_len = BAND_ROWS * self.n_az;
-        best.par_chunks_mut(band_len)
-            .zip(label.par_chunks_mut(band_len))
-            .zip(bins.par_iter())
-            .enumerate()
-            .for_each(|(b, ((best, label), bin))| {
-                let r0 = b * BAND_ROWS;
-                let r1 = (r0 + BAND_ROWS).min(self.n_el) - 1;
-                for &r in bin {
-                    let rec = records[r as usize];
-                    let p = &projected[rec.mesh as usize];
-                    let p_hit = p.hit;
-                    let t = p.indices[rec.tri as usize];
-                    let a = p.verts[t[0] as usize];
-                    let e1 = p.verts[t[1] as usize] - a;
-                    let e2 = p.verts[t[2] as usize] - a;
-                    // Moller-Trumbore with the origin at the optical centre: s = -a.
-                    let s = -a.coords;
-                    let q = s.cross(&e1);
-                    let e2q = e2.dot(&q);
-                    let (e1, e2, s, q) = (e1.data.0[0], e2.data.0[0], s.data.0[0], q.data.0[0]);
-                    for j in (rec.j0 as usize).max(r0)..=(rec.j1 as usize).min(r1) {
-                        let row = j * self.n_az;
-                        let local = (j - r0) * self.n_az;
-                        let i0 = rec.i0 as usize;
-                        let i1 = rec.i1 as usize;
-                        let dirs = &self.dirs[row + i0..=row + i1];
-                        let best = &mut best[local + i0..=local + i1];
-                        let label = &mut label[local + i0..=local + i1];
-                        for ((d, best), label) in dirs.iter().zip(best).zip(label) {
-                            let d = &d.data.0[0];
-                            // p = d x e2
-                            let p = [
-                                d[1] * e2[2] - d[2] * e2[1],
-                                d[2] * e2[0] - d[0] * e2[2],
-                                d[0] * e2[1] - d[1] * e2[0],
-                            ];
-                            let det = e1[0] * p[0] + e1[1] * p[1] + e1[2] * p[2];
-                            if det.abs() < 1e-300 {
-                                continue;
-                            }
-                            let inv_det = 1.0 / det;
-                            let u = (s[0] * p[0] + s[1] * p[1] + s[2] * p[2]) * inv_det;
-                            if !(0.0..=1.0).contains(&u) {
-                                continue;
-                            }
-                            let v = (d[0] * q[0] + d[1] * q[1] + d[2] * q[2]) * inv_det;
-                            if v < 0.0 || u + v > 1.0 {
-                                continue;
-                            }
-                            let toi = e2q * inv_det;
-                            if toi >= 0.0 && toi < *best {
-                                *best = toi;
-                                *label = Some(p_hit);
-                            }
+        let band = |b: usize,
+                    best: &mut [f64],
+                    label: &mut [Option<Hit>],
+                    cos: Option<&mut [f64]>| {
+            match cos {
+                Some(c) => self.band::<true>(b, &bins[b], &records, &projected, best, label, c),
+                None => self.band::<false>(b, &bins[b], &records, &projected, best, label, &mut []),
+            }
+        };
+        match cos {
+            Some(cos) => best
+                .par_chunks_mut(band_len)
+                .zip(label.par_chunks_mut(band_len))
+                .zip(cos.par_chunks_mut(band_len))
+                .enumerate()
+                .for_each(|(b, ((best, label), cos))| band(b, best, label, Some(cos))),
+            None => best
+                .par_chunks_mut(band_len)
+                .zip(label.par_chunks_mut(band_len))
+                .enumerate()
+                .for_each(|(b, (best, label))| band(b, best, label, None)),
+        }
+    }
+
+    /// The rays of band `b` against its triangles, in order.
+    #[allow(clippy::too_many_arguments)]
+    fn band<const COS: bool>(
+        &self,
+        b: usize,
+        bin: &[u32],
+        records: &[Record],
+        projected: &[Projected<'_>],
+        best: &mut [f64],
+        label: &mut [Option<Hit>],
+        cos: &mut [f64],
+    ) {
+        let r0 = b * BAND_ROWS;
+        let r1 = (r0 + BAND_ROWS).min(self.n_el) - 1;
+        let shifted = !self.shifts.is_empty();
+        let pad = PAD / self.az_step;
+        for &r in bin {
+            let rec = records[r as usize];
+            let p = &projected[rec.mesh as usize];
+            let p_hit = p.hit;
+            let t = p.indices[rec.tri as usize];
+            let a = p.verts[t[0] as usize];
+            let e1 = p.verts[t[1] as usize] - a;
+            let e2 = p.verts[t[2] as usize] - a;
+            // Moller-Trumbore with the origin at the optical centre: s = -a.
+            let s = -a.coords;
+            let q = s.cross(&e1);
+            let e2q = e2.dot(&q);
+            let inv_area = if COS { 1.0 / e1.cross(&e2).norm() } else { 0.0 };
+            let (e1, e2, s, q) = (e1.data.0[0], e2.data.0[0], s.data.0[0], q.data.0[0]);
+            for j in (rec.j0 as usize).max(r0)..=(rec.j1 as usize).min(r1) {
+                let row = j * self.n_az;
+                let local = (j - r0) * self.n_az;
+                let (i0, i1) = if shifted {
+                    let sh = self.shifts[j];
+                    let (lo, hi) = p.cols;
+                    let i0 = ceil_in(rec.c0 - pad - sh, lo, hi);
+                    let i1 = floor_in(rec.c1 + pad - sh, lo, hi);
+                    if i0 > i1 {
+                        continue;
+                    }
+                    (i0 as usize, i1 as usize)
+                } else {
+                    (rec.i0 as usize, rec.i1 as usize)
+                };
+                let dirs = &self.dirs[row + i0..=row + i1];
+                let best = &mut best[local + i0..=local + i1];
+                let label = &mut label[local + i0..=local + i1];
+                // Moller-Trumbore of one ray against the triangle: `Some(toi)` of a hit nearer
+                // than `best`, with its |det|.
+                let test = |d: &Vector3<f64>, best: f64| -> Option<(f64, f64)> {
+                    let d = &d.data.0[0];
+                    // p = d x e2
+                    let p = [
+                        d[1] * e2[2] - d[2] * e2[1],
+                        d[2] * e2[0] - d[0] * e2[2],
+                        d[0] * e2[1] - d[1] * e2[0],
+                    ];
+                    let det = e1[0] * p[0] + e1[1] * p[1] + e1[2] * p[2];
+                    if det.abs() < 1e-300 {
+                        return None;
+                    }
+                    let inv_det = 1.0 / det;
+                    let u = (s[0] * p[0] + s[1] * p[1] + s[2] * p[2]) * inv_det;
+                    if !(0.0..=1.0).contains(&u) {
+                        return None;
+                    }
+                    let v = (d[0] * q[0] + d[1] * q[1] + d[2] * q[2]) * inv_det;
+                    if v < 0.0 || u + v > 1.0 {
+                        return None;
+                    }
+                    let toi = e2q * inv_det;
+                    (toi >= 0.0 && toi < best).then_some((toi, det.abs()))
+                };
+                if COS {
+                    let cos = &mut cos[local + i0..=local + i1];
+                    for (((d, best), label), cos) in dirs.iter().zip(best).zip(label).zip(cos) {
+                        if let Some((toi, det)) = test(d, *best) {
+                            *best = toi;
+                            *label = Some(p_hit);
+                            // |det| = |d . (e1 x e2)|: the cosine times the doubled area.
+                            *cos = det * inv_area;
+                        }
+                    }
+                } else {
+                    for ((d, best), label) in dirs.iter().zip(best).zip(label) {
+                        if let Some((toi, _)) = test(d, *best) {
+                            *best = toi;
+                            *label = Some(p_hit);
                         }
                     }
                 }
-            });
+            }
+        }
     }
 
     /// Column coordinate (column index + fraction) of sector azimuth `phi`.
@@ -360,11 +542,11 @@ impl Grid {
     }
 
     /// A vertex (in the sector frame) against the sector's view.
-    fn view(&self, s: &Sector, p: &Point3<f64>) -> View {
+    fn seen(&self, s: &Sector, p: &Point3<f64>) -> Seen {
         if p.x < DELTA {
-            return View {
+            return Seen {
                 code: BEHIND,
-                ..View::default()
+                ..Seen::default()
             };
         }
         // Outside a plane through the origin: all of the triangle's corners there means no ray
@@ -385,7 +567,7 @@ impl Grid {
             code |= ABOVE;
         }
         let (u, w) = (p.y / p.x, p.z / p.x);
-        View {
+        Seen {
             code,
             u,
             w,
@@ -394,14 +576,15 @@ impl Grid {
     }
 
     /// Columns and rows (inclusive) whose rays may meet the triangle (vertices in the sector
-    /// frame, and their views), or `None` when none can within `max_range`.
+    /// frame, and their views), and its column coordinates' range, or `None` when none can
+    /// within `max_range`.
     fn footprint(
         &self,
         s: &Sector,
         tri: &[Point3<f64>; 3],
-        views: [&View; 3],
+        views: [&Seen; 3],
         max_range: f64,
-    ) -> Option<(u32, u32, u32, u32)> {
+    ) -> Option<(u32, u32, u32, u32, f64, f64)> {
         // Nearest point of the triangle's box to the origin: beyond the range, no hit.
         let [a, b, c] = tri.map(|p| p.coords.data.0[0]);
         let mut d2 = 0.0;
@@ -453,10 +636,12 @@ impl Grid {
             c0 = self.col(s, fast_atan(mx(u0, ur0)));
             c1 = self.col(s, fast_atan(mn(u1, ur1)));
         }
-        // Columns (the arc tangent is monotonic: the corners' extremes bound the triangle's).
+        // Columns (the arc tangent is monotonic: the corners' extremes bound the triangle's);
+        // with shifted rows, the columns of every row's shift.
         let pad = PAD / self.az_step;
-        let i0 = ceil_in(c0 - pad, s.cols.0, s.cols.1);
-        let i1 = floor_in(c1 + pad, s.cols.0, s.cols.1);
+        let (sh0, sh1) = self.shift_range;
+        let i0 = ceil_in(c0 - pad - sh1, s.cols.0, s.cols.1);
+        let i1 = floor_in(c1 + pad - sh0, s.cols.0, s.cols.1);
         if i0 > i1 {
             return None;
         }
@@ -471,13 +656,10 @@ impl Grid {
         };
         let t0 = mn(w0 * c_min, w0 * c_max);
         let t1 = mx(w1 * c_min, w1 * c_max);
-        let row = |el: f64| (el - self.el0) / self.el_step - 0.5;
-        let j0 = ceil_in(row(fast_atan(t0) - PAD), 0, self.n_el - 1);
-        let j1 = floor_in(row(fast_atan(t1) + PAD), 0, self.n_el - 1);
-        if j0 > j1 {
-            return None;
-        }
-        Some((i0 as u32, i1 as u32, j0 as u32, j1 as u32))
+        let (j0, j1) = self
+            .rows
+            .between(fast_atan(t0) - PAD, fast_atan(t1) + PAD)?;
+        Some((i0 as u32, i1 as u32, j0 as u32, j1 as u32, c0, c1))
     }
 }
 
