@@ -194,7 +194,7 @@ pub struct BendConfig {
     pub curvature: f64,
 }
 
-/// A section where the drift is narrower (smoothstep blends at both ends).
+/// A section where the drift is narrower (smoothstep blends at both ends); `length = 0`: none.
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct NarrowingConfig {
@@ -214,7 +214,8 @@ pub struct NarrowingConfig {
 #[serde(deny_unknown_fields)]
 pub struct BlockyConfig {
     /// Largest step between two neighbouring blocks, m: each block's face is offset from the
-    /// nominal surface by a value uniform in [-step/2, +step/2].
+    /// nominal surface by a value uniform in [-step/2, +step/2] (0 with `facet_slope = 0`: no
+    /// blocks).
     pub step_height: f64,
     /// Mean block size along the surface, m (blocks are 0.6 to 1.4 times this).
     pub block_size: f64,
@@ -423,7 +424,19 @@ fn unit_scale() -> [f64; 3] {
     [1.0, 1.0, 1.0]
 }
 
-/// A heap of ore in the truck's bed, between its walls.
+impl TruckVariation {
+    /// Whether it changes nothing (all shifts 0, scale 1).
+    pub fn is_none(&self) -> bool {
+        self.raise == 0.0
+            && self.scale == [1.0, 1.0, 1.0]
+            && self.side_walls_out == 0.0
+            && self.front_wall_shift == 0.0
+            && self.tail_shift == 0.0
+            && self.wall_height == 0.0
+    }
+}
+
+/// A heap of ore in the truck's bed, between its walls (`fill = heap = 0`: empty).
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PayloadConfig {

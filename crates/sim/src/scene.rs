@@ -382,7 +382,7 @@ fn section_at(c: &SceneConfig, x: f64) -> Section {
         wall_height: lerp(c.wall_height, c.bay_wall_height),
         crown_height: lerp(c.crown_height, c.bay_crown_height),
     };
-    if let Some(n) = &c.narrowing {
+    if let Some(n) = c.narrowing.as_ref().filter(|n| n.length > 0.0) {
         let w = smoothstep(n.start - n.transition, n.start, x)
             * (1.0 - smoothstep(n.start + n.length, n.start + n.length + n.transition, x));
         s.width += (n.width - s.width) * w;

@@ -52,7 +52,7 @@ impl TruckModel {
         let mut parts = Vec::with_capacity(config.parts.len());
         let mut boxes = Vec::with_capacity(config.parts.len());
         for p in &config.parts {
-            let b = match &config.variation {
+            let b = match config.variation.as_ref().filter(|v| !v.is_none()) {
                 Some(v) => vary(
                     &p.name,
                     &BoxConfig {
@@ -74,7 +74,11 @@ impl TruckModel {
             });
             boxes.push((p.name.clone(), b));
         }
-        let payload = match &config.payload {
+        let payload = match config
+            .payload
+            .as_ref()
+            .filter(|p| p.fill > 0.0 || p.heap > 0.0)
+        {
             Some(pc) => {
                 let heap = build_payload(&boxes, pc, seed)?;
                 mb.append(&heap.vertices, &heap.indices, &Isometry3::identity());

@@ -131,7 +131,7 @@ fn check_scene(s: &SceneConfig) -> Result<(), SimError> {
             "the bend may turn by at most 180 degrees (|curvature x length| <= pi)",
         )?;
     }
-    if let Some(n) = &s.narrowing {
+    if let Some(n) = s.narrowing.as_ref().filter(|n| n.length != 0.0) {
         let at = k("narrowing");
         within(
             n.width,
