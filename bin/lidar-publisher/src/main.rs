@@ -10,6 +10,11 @@
 //! When computing falls behind, the late instants are skipped (counted, warned about, the
 //! heartbeat turns DEGRADED) rather than published late.
 //! `--out FILE` writes the scans into an LCM log instead, as fast as they can be computed.
+//!
+//! Several simulated LiDARs (`[[lidars]]` in `config/sim.toml`): each sensor's scans are published
+//! on its own `channel` with `frame` = its `id` and `utime` = the scan's instant plus the
+//! sensor's clock offset, each at its own rate on the shared epoch-aligned grid. Scans due at the
+//! same instant are computed together before it and published together at it.
 
 mod scans;
 mod schedule;
@@ -53,7 +58,8 @@ struct Cli {
     /// other) to the messages. Off by default: a real LiDAR does not know.
     #[arg(long)]
     with_roles: bool,
-    /// The LCM channel.
+    /// The LCM channel (of the first simulated LiDAR; default: its `channel` in the
+    /// configuration, LIDAR_POINTS; the others publish on theirs).
     #[arg(long, default_value = LIDAR_POINTS)]
     channel: String,
     #[command(flatten)]
@@ -98,6 +104,7 @@ fn cloud(points: &[[f32; 3]], utime: i64, seq: i64) -> PointCloud {
 
 fn frame_msg(frame: &Frame, utime: i64, seq: i64, with_roles: bool) -> PointCloud {
     let mut m = cloud(&frame.points, utime, seq);
+    m.frame = frame.sensor.clone();
     if with_roles {
         m.num_roles = frame.hits.len() as i32;
         m.role = frame.hits.iter().map(|h| role(*h)).collect();
@@ -123,11 +130,20 @@ fn run(cli: Cli) -> Result<()> {
         return run_scans(&cli, &dir, schedule);
     }
     let setup = sim_setup::load(&cli.common, &cli.sim, &extra)?;
-    tracing::info!(
-        "{} rays per scan at {} Hz",
-        setup.sim.lidar().num_rays(),
-        setup.sim.config().lidar.rate_hz
-    );
+    for s in sensors(&cli, &setup.sim) {
+        tracing::info!(
+            "LiDAR `{}`: {} rays per scan at {} Hz on {}{}",
+            s.id,
+            setup.sim.lidars()[s.index].num_rays(),
+            1e6 / s.period as f64,
+            s.channel,
+            if s.offset_us != 0 {
+                format!(", clock {:+} µs", s.offset_us)
+            } else {
+                String::new()
+            }
+        );
+    }
     match &cli.sim.out {
         Some(out) => offline(&cli, &setup, out),
         None => live(&cli, &setup, schedule),
@@ -141,24 +157,70 @@ fn lcm_for(cli: &Cli, from_config: &str) -> Result<lcm::Lcm> {
     Ok(lcm)
 }
 
+/// One simulated LiDAR as the publisher streams it.
+#[derive(Debug, Clone)]
+struct Sensor {
+    /// Its index in the simulation.
+    index: usize,
+    id: String,
+    channel: String,
+    /// Scan period, µs.
+    period: i64,
+    /// Its clock offset, µs (added to every stamp).
+    offset_us: i64,
+}
+
+fn sensors(cli: &Cli, sim: &lhd_sim::Simulation) -> Vec<Sensor> {
+    sim.lidars()
+        .iter()
+        .enumerate()
+        .map(|(i, l)| {
+            let c = l.config();
+            Sensor {
+                index: i,
+                id: c.id.clone(),
+                channel: if i == 0 && cli.channel != LIDAR_POINTS {
+                    cli.channel.clone()
+                } else {
+                    c.channel.clone()
+                },
+                period: sim.sensor_period_us(i),
+                offset_us: (c.clock_offset_s * 1e6).round() as i64,
+            }
+        })
+        .collect()
+}
+
+/// Every sensor's scan instants in `[begin, end)`, in time order (ties in sensor order).
+fn instants(sensors: &[Sensor], begin: i64, end: i64) -> Vec<(i64, usize)> {
+    let mut out = Vec::new();
+    for (j, s) in sensors.iter().enumerate() {
+        let first = -((-begin).div_euclid(s.period)); // ceil(begin / period)
+        let last = (end - 1).div_euclid(s.period);
+        out.extend((first..=last).map(|k| (k * s.period, j)));
+    }
+    out.sort();
+    out
+}
+
 fn offline(cli: &Cli, setup: &sim_setup::Setup, out: &std::path::Path) -> Result<()> {
     let sim = &setup.sim;
-    let period = sim.lidar_period_us();
+    let sensors = sensors(cli, sim);
     let (begin, end) = sim_setup::offline_span(&cli.sim, setup);
-    let first = -((-begin).div_euclid(period)); // ceil(begin / period)
-    let last = (end - 1).div_euclid(period);
-    let total = (last - first + 1).max(0) as u64;
+    let events = instants(&sensors, begin, end);
     let mut log = LogOut::create(out, cli.sim.overwrite)?;
-    let pb = sim_setup::progress(total, "scans");
+    let pb = sim_setup::progress(events.len() as u64, "scans");
     let t0 = Instant::now();
-    for (seq, k) in (first..=last).enumerate() {
-        let stamp = k * period;
-        let frame = sim.lidar_frame_keyed(setup.timeline.scenario_time(stamp), stamp);
+    let mut seqs = vec![0i64; sensors.len()];
+    for (stamp, j) in events {
+        let s = &sensors[j];
+        let frame = sim.sensor_frame_keyed(s.index, setup.timeline.scenario_time(stamp), stamp);
         log.write(
             stamp,
-            &cli.channel,
-            &frame_msg(&frame, stamp, seq as i64, cli.with_roles),
+            &s.channel,
+            &frame_msg(&frame, stamp + s.offset_us, seqs[j], cli.with_roles),
         )?;
+        seqs[j] += 1;
         pb.inc(1);
     }
     pb.finish_and_clear();
@@ -324,49 +386,65 @@ fn micros(d: Duration) -> i64 {
 
 fn live(cli: &Cli, setup: &sim_setup::Setup, schedule: ScheduleConfig) -> Result<()> {
     let sim = &setup.sim;
+    let sensors = sensors(cli, sim);
     let lcm = lcm_for(cli, &setup.publishers.lcm_url)?;
     let shutdown = Shutdown::install()?;
-    let period = sim.lidar_period_us();
+    let fastest = sensors.iter().map(|s| s.period).min().unwrap_or(1);
     let start = lhd_app::clock::now_utime();
     let stop_at = cli.sim.duration.map(|d| start + (d * 1e6) as i64);
     let scenario_end =
         (!setup.timeline.looped).then(|| setup.timeline.start_utime + setup.timeline.duration_us);
     let mut stats = Stats::new(
         setup.publishers.heartbeat_period_s,
-        sim.config().lidar.rate_hz,
+        sensors.iter().map(|s| 1e6 / s.period as f64).sum(),
         setup.publishers.behind_warning_fraction,
     );
-    let mut sched = Scheduler::new(schedule, period);
+    let mut sched = Scheduler::new(schedule, fastest);
     tracing::info!("scan computation scheduled {:?}", sched.policy());
     // The first scan's compute time is not known yet (and it is the slowest, caches are cold):
     // it gets at least a whole period, so it is not published late.
-    let mut k = next_slot(start + period, period);
-    let mut seq = 0i64;
+    let mut next: Vec<i64> = sensors
+        .iter()
+        .map(|s| next_slot(start + fastest.max(s.period), s.period))
+        .collect();
+    let mut seqs = vec![0i64; sensors.len()];
     loop {
-        let stamp = k * period;
+        // The next instant, and every sensor due at it.
+        let stamp = sensors
+            .iter()
+            .zip(&next)
+            .map(|(s, k)| k * s.period)
+            .min()
+            .unwrap_or(i64::MAX);
         if stop_at.is_some_and(|e| stamp > e) || scenario_end.is_some_and(|e| stamp > e) {
             break;
         }
+        let due: Vec<usize> = (0..sensors.len())
+            .filter(|&j| next[j] * sensors[j].period == stamp)
+            .collect();
         // Start computing `lead` before the instant (at once when that is already past).
         if !sleep_until(sched.start_of(stamp), &shutdown) {
             break;
         }
         let c0 = Instant::now();
         let started = lhd_app::clock::now_utime();
-        let frame = sim.lidar_frame_keyed(setup.timeline.scenario_time(stamp), stamp);
-        let data = encode(
-            &frame_msg(&frame, stamp, seq, cli.with_roles),
-            &mut stats,
-            seq,
-        );
+        let t = setup.timeline.scenario_time(stamp);
+        let mut ready_scans = Vec::with_capacity(due.len());
+        for &j in &due {
+            let s = &sensors[j];
+            let frame = sim.sensor_frame_keyed(s.index, t, stamp);
+            let msg = frame_msg(&frame, stamp + s.offset_us, seqs[j], cli.with_roles);
+            ready_scans.push((j, encode(&msg, &mut stats, seqs[j]), frame.points.len()));
+        }
         let compute = c0.elapsed();
         stats.compute_sum += compute;
         stats.computed += 1;
         let ready = lhd_app::clock::now_utime();
         tracing::debug!(
-            "scan {seq}: lead {} µs, started {} µs after the previous instant, computed in {} µs, ready {} µs before its instant",
+            "{} scan(s) at {stamp}: lead {} µs, started {} µs before the instant, computed in {} µs, ready {} µs before its instant",
+            due.len(),
             sched.lead_us(),
-            started - (stamp - period),
+            stamp - started,
             micros(compute),
             stamp - ready
         );
@@ -374,25 +452,31 @@ fn live(cli: &Cli, setup: &sim_setup::Setup, schedule: ScheduleConfig) -> Result
         if !sleep_until(stamp, &shutdown) {
             break;
         }
-        publish(
-            &lcm,
-            &cli.channel,
-            data.as_deref(),
-            &mut stats,
-            &format!("scan {seq}"),
-        );
-        seq += 1;
-        stats.schedule(&sched);
-        stats.after_publish(&lcm, frame.points.len());
+        for (j, data, points) in ready_scans {
+            let s = &sensors[j];
+            publish(
+                &lcm,
+                &s.channel,
+                data.as_deref(),
+                &mut stats,
+                &format!("scan {} of `{}`", seqs[j], s.id),
+            );
+            seqs[j] += 1;
+            stats.schedule(&sched);
+            stats.after_publish(&lcm, points);
+        }
         let now = lhd_app::clock::now_utime();
-        let next = k + 1;
-        if now >= next * period {
-            // Too late for the next instant: skip to the first one still ahead.
-            let nk = next_slot(now, period);
-            stats.skipped += nk - next;
-            k = nk;
-        } else {
-            k = next;
+        for &j in &due {
+            let p = sensors[j].period;
+            let n = next[j] + 1;
+            if now >= n * p {
+                // Too late for its next instant: skip to the first one still ahead.
+                let nk = next_slot(now, p);
+                stats.skipped += nk - n;
+                next[j] = nk;
+            } else {
+                next[j] = n;
+            }
         }
     }
     stats.summary();
@@ -548,4 +632,66 @@ fn run_scans(cli: &Cli, dir: &std::path::Path, schedule: ScheduleConfig) -> Resu
         reader.bad, reader.nan
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sensor(period: i64) -> Sensor {
+        Sensor {
+            index: 0,
+            id: "s".into(),
+            channel: LIDAR_POINTS.into(),
+            period,
+            offset_us: 0,
+        }
+    }
+
+    #[test]
+    fn instants_of_several_rates_merge_in_time_order() {
+        let s = [sensor(100_000), sensor(50_000), sensor(30_000)];
+        let ev = instants(&s, 1_000_000, 1_200_000);
+        let want = [
+            (1_000_000, 0),
+            (1_000_000, 1),
+            (1_020_000, 2),
+            (1_050_000, 1),
+            (1_050_000, 2),
+            (1_080_000, 2),
+            (1_100_000, 0),
+            (1_100_000, 1),
+            (1_110_000, 2),
+            (1_140_000, 2),
+            (1_150_000, 1),
+            (1_170_000, 2),
+        ];
+        assert_eq!(ev, want);
+        // One sensor: its instants as before (k * period in [begin, end)).
+        let one = instants(&[sensor(100_000)], 950_000, 1_250_000);
+        assert_eq!(
+            one.iter().map(|e| e.0).collect::<Vec<_>>(),
+            [1_000_000, 1_100_000, 1_200_000]
+        );
+    }
+
+    #[test]
+    fn a_frame_message_names_its_sensor() {
+        let f = Frame {
+            sensor: "left".into(),
+            stamp: 1.0,
+            sensor_stamp: 1.003,
+            points: vec![[1.0, 2.0, 3.0]],
+            hits: vec![Hit::Tunnel],
+            times: vec![0.0],
+            rays: 1,
+            no_return: 0,
+        };
+        let m = frame_msg(&f, 1_003_000, 7, true);
+        assert_eq!(
+            (m.frame.as_str(), m.utime, m.seq, m.num_points),
+            ("left", 1_003_000, 7, 1)
+        );
+        assert_eq!(m.role, vec![PointCloud::ROLE_ENVIRONMENT]);
+    }
 }

@@ -20,7 +20,8 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use lhd_app::cli::CommonArgs;
 use lhd_sim::config::PublishersConfig;
-use lhd_sim::{Scenario, ScenarioFile, SimConfig, Simulation, Timeline};
+use lhd_sim::key::{Layer, line_of, locate};
+use lhd_sim::{Scenario, ScenarioFile, SimConfig, SimError, Simulation, Timeline};
 
 /// Flags of the simulator source, shared by both publishers.
 #[derive(Debug, Clone, clap::Args)]
@@ -74,39 +75,86 @@ pub const LIDAR_ONLY_KEYS: [&str; 6] = [
     "lidar_quiet_ms",
 ];
 
+/// The path of `sim.toml`: `--config`, else the default file.
+fn config_path(common: &CommonArgs) -> Result<PathBuf> {
+    match &common.config {
+        Some(p) => Ok(p.clone()),
+        None => lhd_app::config::default_path("sim.toml"),
+    }
+}
+
 /// `sim.toml` (`--config`, else the default file) as a TOML table, with the `--set` overrides
 /// and then `extra` applied; also returns its path.
 pub fn config_table(common: &CommonArgs, extra: &[String]) -> Result<(toml::Table, PathBuf)> {
-    let path = match &common.config {
-        Some(p) => p.clone(),
-        None => lhd_app::config::default_path("sim.toml")?,
-    };
+    let path = config_path(common)?;
     let mut set = common.set.clone();
     set.extend(extra.iter().cloned());
     let table: toml::Table = lhd_app::config::load(&path, &set)?;
     Ok((table, path))
 }
 
-/// The simulator configuration (`sim.toml` with the overrides, see [`config_table`]), without
-/// the [`LIDAR_ONLY_KEYS`].
-pub fn load_sim_config(common: &CommonArgs, extra: &[String]) -> Result<(SimConfig, PathBuf)> {
-    let (mut table, path) = config_table(common, extra)?;
+/// The simulator configuration from a table, without the [`LIDAR_ONLY_KEYS`].
+fn sim_config(mut table: toml::Table, path: &Path) -> Result<SimConfig> {
     if let Some(toml::Value::Table(p)) = table.get_mut("publishers") {
         for k in LIDAR_ONLY_KEYS {
             p.remove(k);
         }
     }
-    let config: SimConfig = toml::Value::Table(table)
+    toml::Value::Table(table)
         .try_into()
         .map_err(|e| anyhow::anyhow!("{}: {}", path.display(), e.to_string().trim_end()))
-        .context("invalid configuration")?;
+        .context("invalid configuration")
+}
+
+/// The simulator configuration (`sim.toml` with the overrides, see [`config_table`]), without
+/// the [`LIDAR_ONLY_KEYS`]. (lidar-publisher's `--scans` reads it; angle-publisher, which includes
+/// this file, does not.)
+#[allow(dead_code)]
+pub fn load_sim_config(common: &CommonArgs, extra: &[String]) -> Result<(SimConfig, PathBuf)> {
+    let (table, path) = config_table(common, extra)?;
+    let config = sim_config(table, &path)?;
     tracing::info!("configuration: {}", path.display());
     Ok((config, path))
 }
 
-/// Loads `sim.toml` (with `--set`; `extra` overrides are applied after them) and the scenario.
+/// Loads `sim.toml` and the scenario, whose `[sim]` overrides apply over the file and under the
+/// command line's (`--set`, then `extra`). A value out of range is an error naming the file and
+/// line (or the `--set`) that gave it, and its key.
 pub fn load(common: &CommonArgs, args: &SimArgs, extra: &[String]) -> Result<Setup> {
-    let (mut config, config_path) = load_sim_config(common, extra)?;
+    // The scenario's file: --scenario, or [publishers] scenario (after the command line's --set).
+    let (first, config_path) = config_table(common, extra)?;
+    let sim_text = std::fs::read_to_string(&config_path)
+        .with_context(|| format!("cannot read configuration file {}", config_path.display()))?;
+    let sim_name = config_path.display().to_string();
+    let mut cli_set = common.set.clone();
+    cli_set.extend(extra.iter().cloned());
+    let scenario_path = match &args.scenario {
+        Some(p) => p.clone(),
+        None => {
+            let rel = first
+                .get("publishers")
+                .and_then(|p| p.get("scenario"))
+                .and_then(|s| s.as_str())
+                .context("the configuration has no [publishers] scenario")?;
+            config_path.parent().unwrap_or(Path::new(".")).join(rel)
+        }
+    };
+    let scenario_text = std::fs::read_to_string(&scenario_path)
+        .with_context(|| format!("cannot read scenario {}", scenario_path.display()))?;
+    let scenario_name = scenario_path.display().to_string();
+    let mut file: ScenarioFile = toml::from_str(&scenario_text)
+        .with_context(|| format!("scenario {}", scenario_path.display()))?;
+    let scenario_set = file.sim_set();
+    file.sim.clear();
+    let mut set = scenario_set.clone();
+    set.extend(cli_set.iter().cloned());
+    let table: toml::Table = lhd_app::config::load_str(&sim_text, &sim_name, &set)
+        .with_context(|| format!("with the [sim] of scenario {scenario_name}"))?;
+    let mut config = sim_config(table, &config_path)?;
+    tracing::info!("configuration: {}", config_path.display());
+    if !scenario_set.is_empty() {
+        tracing::info!("scenario {scenario_name} sets {}", scenario_set.join(" "));
+    }
     let publishers = config
         .publishers
         .take()
@@ -121,21 +169,41 @@ pub fn load(common: &CommonArgs, args: &SimArgs, extra: &[String]) -> Result<Set
             config_path.display()
         );
     }
-    let scenario_path = match &args.scenario {
-        Some(p) => p.clone(),
-        None => {
-            let dir = config_path.parent().unwrap_or(Path::new("."));
-            dir.join(&publishers.scenario)
+    // Where a bad value came from: the scenario file for its own keys; for the configuration's,
+    // the last of sim.toml, the scenario's [sim] and the command line that set it.
+    let layers = [
+        Layer::File {
+            name: &sim_name,
+            text: &sim_text,
+        },
+        Layer::Overrides {
+            name: &scenario_name,
+            text: &scenario_text,
+            table: "sim",
+        },
+        Layer::Set {
+            name: "--set",
+            set: &cli_set,
+        },
+    ];
+    let located = |e: SimError| -> anyhow::Error {
+        let at = match &e {
+            SimError::ScenarioValue { key, .. } => {
+                line_of(&scenario_text, key).map(|l| format!("{scenario_name}:{l}"))
+            }
+            SimError::ConfigValue { key, .. } => locate(key, &layers),
+            _ => None,
+        };
+        match at {
+            Some(at) => anyhow::anyhow!("{at}: {e}"),
+            None => anyhow::anyhow!(e),
         }
     };
-    let text = std::fs::read_to_string(&scenario_path)
-        .with_context(|| format!("cannot read scenario {}", scenario_path.display()))?;
-    let file: ScenarioFile =
-        toml::from_str(&text).with_context(|| format!("scenario {}", scenario_path.display()))?;
-    let scenario = Scenario::new(file, config.scene.truck_pose)
-        .with_context(|| format!("scenario {}", scenario_path.display()))?;
+    let scenario = Scenario::new(file, config.scene.truck_pose).map_err(located)?;
     let seed = args.seed.unwrap_or(publishers.seed);
-    let sim = Simulation::new(config, scenario, seed).context("cannot build the simulated mine")?;
+    let sim = Simulation::new(config, scenario, seed)
+        .map_err(located)
+        .context("cannot build the simulated mine")?;
     let start = match (args.start_utime, args.once) {
         (Some(u), _) => u,
         (None, true) => lhd_app::clock::now_utime(),
@@ -244,5 +312,90 @@ impl LogOut {
             .sync()
             .with_context(|| format!("cannot flush {}", self.path.display()))?;
         Ok(self.writer.events_written())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn common(set: &[&str]) -> CommonArgs {
+        CommonArgs {
+            config: Some(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/sim.toml")),
+            set: set.iter().map(|s| s.to_string()).collect(),
+            lcm_url: None,
+            verbose: 0,
+        }
+    }
+
+    fn args(scenario: &Path) -> SimArgs {
+        SimArgs {
+            scenario: Some(scenario.to_path_buf()),
+            seed: None,
+            start_utime: None,
+            once: false,
+            duration: None,
+            out: None,
+            overwrite: false,
+        }
+    }
+
+    fn scenario_file(name: &str, text: &str) -> PathBuf {
+        let p = std::env::temp_dir().join(format!("sim-setup-{}-{name}", std::process::id()));
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+
+    const BASE: &str = "name = \"s\"\n[[keyframes]]\nt = 0.0\n[[keyframes]]\nt = 1.0\n";
+
+    #[test]
+    fn a_scenarios_sim_table_applies_over_the_file_and_under_set() {
+        let p = scenario_file(
+            "over.toml",
+            &format!("{BASE}\n[sim]\n\"lidar.dust_density\" = 0.0\n\"scene.roughness\" = 0.1\n"),
+        );
+        let s = load(&common(&["scene.roughness=0.02"]), &args(&p), &[]).unwrap();
+        std::fs::remove_file(&p).unwrap();
+        assert_eq!(s.sim.config().lidar.dust_density, 0.0);
+        assert_eq!(s.sim.config().scene.roughness, 0.02);
+    }
+
+    #[test]
+    fn out_of_range_values_name_their_file_line_and_key() {
+        let cases = [
+            (
+                "rough.toml",
+                format!("{BASE}\n[sim]\n\"scene.roughness\" = -0.1\n"),
+                vec![],
+                ":8: ",
+                "scene.roughness",
+            ),
+            (
+                "sunk.toml",
+                format!("{BASE}truck_z = -0.5\n"),
+                vec![],
+                ":6: ",
+                "keyframes[1].truck_z",
+            ),
+            (
+                "mount.toml",
+                BASE.to_string(),
+                vec!["lidar.position=[-1.0, 0.0, 1.2]"],
+                "--set lidar.position",
+                "lidar.position",
+            ),
+        ];
+        for (name, text, set, at, key) in cases {
+            let p = scenario_file(name, &text);
+            let e = match load(&common(&set), &args(&p), &[]) {
+                Ok(_) => panic!("{name} loaded"),
+                Err(e) => format!("{e:#}"),
+            };
+            std::fs::remove_file(&p).unwrap();
+            assert!(e.contains(at) && e.contains(key), "{name}: {e}");
+            if !at.starts_with("--") {
+                assert!(e.contains(name), "{e}");
+            }
+        }
     }
 }

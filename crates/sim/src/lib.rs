@@ -39,7 +39,7 @@ pub use lhd::MachineState;
 pub use lidar::{Frame, Hit};
 pub use montecarlo::{RunSpec, SweepLevel};
 pub use scenario::{Scenario, ScenarioFile, WorldState};
-pub use simulation::{Simulation, Timeline, Truth, quaternion_wxyz};
+pub use simulation::{Simulation, Timeline, TruckPoseEstimate, Truth, check_run, quaternion_wxyz};
 pub use truth::Clearance;
 
 /// Errors of the simulator.

@@ -487,6 +487,17 @@ impl Simulation {
     }
 }
 
+/// Every check a run's inputs get before its world is built (configuration ranges, the
+/// scenario's values and joint limits, a truck above the floor), without building any mesh but
+/// the truck's boxes: for loaders that want to report a bad file before running anything.
+pub fn check_run(config: &SimConfig, file: &crate::ScenarioFile) -> Result<(), SimError> {
+    config.validate()?;
+    let scenario = Scenario::new(file.clone(), config.scene.truck_pose)?;
+    scenario.check_joint_limits(&config.lhd)?;
+    let truck = TruckModel::new(&config.truck, 0)?;
+    check_truck_on_the_floor(&scenario, &truck)
+}
+
 /// A truck standing below the floor (its height, or its lowest part after the variation): an
 /// error naming the keyframe's `truck_z`, or the variation's `raise`.
 fn check_truck_on_the_floor(scenario: &Scenario, truck: &TruckModel) -> Result<(), SimError> {
@@ -511,10 +522,18 @@ fn check_truck_on_the_floor(scenario: &Scenario, truck: &TruckModel) -> Result<(
             return Err(SimError::ScenarioValue {
                 scenario: scenario.name().to_string(),
                 key: KeyPath::default().key("keyframes").index(i).key("truck_z"),
-                message: format!(
-                    "truck_z = {z} at t = {t} puts the truck under the floor (lowest part at {:.3} m)",
-                    lowest + z
-                ),
+                message: if z < -TOL {
+                    format!(
+                        "truck_z = {z} at t = {t} puts the truck's wheels (its frame's origin, on \
+                         the ground) {:.3} m under the floor",
+                        -z
+                    )
+                } else {
+                    format!(
+                        "truck_z = {z} at t = {t} puts the truck's lowest part {:.3} m under the floor",
+                        -(lowest + z)
+                    )
+                },
             });
         }
     }
