@@ -233,5 +233,20 @@ mod tests {
     fn the_shipped_suites_load_and_check() {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/scenarios");
         assert!(load_any(&dir.join("suite.toml"), 1).unwrap().len() >= 207);
+        let r = dir.join("realistic");
+        let suite = load_any(&r.join("suite.toml"), 1).unwrap();
+        assert_eq!(suite.iter().filter(|s| s.group == "scenario").count(), 16);
+        assert_eq!(suite.len(), 16 + 100 + 60);
+        // Every run's overrides reach the simulator: the named files' [sim] tables too.
+        assert!(suite.iter().filter(|s| s.group == "scenario").all(|s| !s.sim_set.is_empty() || s.name == "articulated_reverse"));
+        for f in [
+            "monte_carlo_holdout.toml",
+            "monte_carlo_truck_holdout.toml",
+            "sensitivity.toml",
+            "sensitivity_truck.toml",
+        ] {
+            let runs = load_any(&r.join(f), 1).unwrap();
+            assert!(!runs.is_empty(), "{f}");
+        }
     }
 }

@@ -1,18 +1,44 @@
-//! Prints the ground truth of a scenario over time (and one frame's timing): a tool for tuning
-//! scenario files. `cargo run -p lhd-sim --release --example scenario_report -- FILE [STEP]`
+//! Prints the ground truth of a scenario over time, by class, and each frame's timing: a tool
+//! for tuning scenario files. The scenario's `[sim]` overrides are applied over
+//! `config/sim.toml`.
+//! `cargo run -p lhd-sim --release --example scenario_report -- FILE [STEP] [--frames]`
 use std::time::Instant;
 
+use lhd_sim::scene::Class;
 use lhd_sim::{Scenario, ScenarioFile, SimConfig, Simulation};
+
+/// Sets the dotted key `key` of `table` to `value` (creating tables on the way).
+fn set(table: &mut toml::Table, key: &str, value: toml::Value) {
+    let parts: Vec<&str> = key.split('.').collect();
+    let (last, parents) = parts.split_last().expect("a key");
+    let mut cur = table;
+    for p in parents {
+        cur = cur
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            .as_table_mut()
+            .expect("a table");
+    }
+    cur.insert(last.to_string(), value);
+}
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let path = args.get(1).expect("usage: scenario_report FILE [STEP]");
-    let step: f64 = args.get(2).map(|s| s.parse().expect("STEP")).unwrap_or(0.5);
-    let config: SimConfig =
+    let path = args.get(1).expect("usage: scenario_report FILE [STEP] [--frames]");
+    let step: f64 = args
+        .get(2)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0.5);
+    let frames = args.iter().any(|a| a == "--frames");
+    let mut table: toml::Table =
         toml::from_str(&std::fs::read_to_string("config/sim.toml").expect("config/sim.toml"))
             .expect("config");
-    let file: ScenarioFile =
+    let mut file: ScenarioFile =
         toml::from_str(&std::fs::read_to_string(path).expect("scenario")).expect("scenario");
+    for (k, v) in std::mem::take(&mut file.sim) {
+        set(&mut table, &k, v);
+    }
+    let config: SimConfig = toml::Value::Table(table).try_into().expect("config");
     let t0 = Instant::now();
     let sim = Simulation::new(
         config.clone(),
@@ -22,39 +48,35 @@ fn main() {
     .expect("sim");
     println!("build {:?}, {:?}", t0.elapsed(), sim.scene());
     let mut t = 0.0;
-    let (mut min_tun, mut min_truck) = (f64::INFINITY, f64::INFINITY);
+    let mut mins = [f64::INFINITY; 6];
     while t <= sim.duration() + 1e-9 {
         let tr = sim.truth(t);
-        let f0 = Instant::now();
-        let f = sim.lidar_frame(t);
-        let ft = f0.elapsed();
-        let bucket = f
-            .hits
-            .iter()
-            .filter(|h| **h == lhd_sim::Hit::Bucket)
-            .count();
         let m = tr.machine;
-        println!(
-            "t {t:5.1} x {:6.2} y {:5.2} yaw {:5.2} q1 {:5.2} q2 {:5.2} tip_w ({:6.2},{:5.2},{:5.2}) tunnel {:7.3} {:10} truck {:7.3} {:10} | pts {} bucket {} {:?}",
-            m.x,
-            m.y,
-            m.yaw,
-            m.q1,
-            m.q2,
-            tr.tooth_tip_world.x,
-            tr.tooth_tip_world.y,
-            tr.tooth_tip_world.z,
-            tr.tunnel.distance,
-            tr.tunnel.part,
-            tr.truck_clearance.distance,
-            tr.truck_clearance.part,
-            f.points.len(),
-            bucket,
-            ft
+        let mut line = format!(
+            "t {t:5.1} x {:6.2} y {:5.2} z {:5.2} yaw {:5.2} pitch {:5.3} art {:5.2} q1 {:5.2} q2 {:5.2} |",
+            m.x, m.y, m.z, m.yaw, m.pitch, m.articulation, m.q1, m.q2
         );
-        min_tun = min_tun.min(tr.tunnel.distance);
-        min_truck = min_truck.min(tr.truck_clearance.distance);
+        for (i, c) in Class::ALL.iter().enumerate() {
+            let d = tr.classes.get(*c);
+            mins[i] = mins[i].min(d.distance);
+            line += &format!(" {} {:6.3} {:10}", c.name(), d.distance, d.part);
+        }
+        if frames {
+            let f0 = Instant::now();
+            let fs = sim.lidar_frames(t);
+            line += &format!(
+                " | {} pts {:?}",
+                fs.iter().map(|f| f.points.len()).sum::<usize>(),
+                f0.elapsed()
+            );
+        }
+        println!("{line}");
         t += step;
     }
-    println!("min tunnel {min_tun:.3} min truck {min_truck:.3}");
+    let names: Vec<String> = Class::ALL
+        .iter()
+        .zip(mins)
+        .map(|(c, d)| format!("{} {d:.3}", c.name()))
+        .collect();
+    println!("min: {}", names.join(", "));
 }

@@ -12,7 +12,8 @@
 //!   `{ integer = [lo, hi] }` (inclusive), `{ choice = [a, b, ...] }` (any TOML values, taken as
 //!   written), `{ literal = <any TOML value> }`;
 //! - in `[sim]` only: an array of values (`[{ uniform = [-2.1, -1.9] }, 0.0, 2.6]` for a mount
-//!   position) or a table of values (an inline table such as one extra LiDAR), to any depth.
+//!   position) or a table of values (an inline table such as one extra LiDAR), to any depth, and
+//!   booleans (taken as written).
 //!
 //! Determinism: run `i` draws from ChaCha8 seeded with `seed`, stream `i + 1`: first the
 //! distributions of `[vars]` in key order, then the keyframes' values in order (each keyframe's
@@ -166,6 +167,7 @@ fn parse(v: &toml::Value, key: &KeyPath, nested: bool) -> Result<Value, SimError
                 "a distribution is a table with exactly one key (uniform, normal, integer, choice or literal)",
             ));
         }
+        toml::Value::Boolean(_) | toml::Value::Datetime(_) if nested => Value::Literal(v.clone()),
         toml::Value::Array(a) if nested => Value::Array(
             a.iter()
                 .enumerate()

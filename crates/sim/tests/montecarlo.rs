@@ -3,7 +3,7 @@
 //! every kind of value, sweeps, and errors that name their key.
 
 use lhd_sim::montecarlo::{generate, is_generator};
-use lhd_sim::{RunSpec, Scenario, SimConfig};
+use lhd_sim::{RunSpec, Scenario, ScenarioFile, SimConfig};
 
 fn load(path: &str) -> toml::Table {
     let p = format!(
@@ -235,4 +235,124 @@ fn generated_runs_build_scenarios() {
     for s in generate(&t).unwrap().iter().take(20) {
         Scenario::new(s.scenario.clone(), config.scene.truck_pose).unwrap();
     }
+}
+
+/// The simulator overrides and keyframe fields that switch the factors of issue 16 on.
+const FACTORS: [&str; 24] = [
+    "scene.blocky",
+    "scene.shotcrete",
+    "scene.grade",
+    "scene.cross_fall",
+    "scene.narrowing",
+    "scene.bend",
+    "scene.pillars",
+    "scene.pile.shape",
+    "lidar.pattern",
+    "lidar.multibeam",
+    "lidar.rosette",
+    "lidar.azimuth_resolution_deg",
+    "lidar.scan_time_s",
+    "lidar.beam_divergence_mrad",
+    "lidar.dropout_range_50",
+    "lidar.return_mode",
+    "lidar.dust_density",
+    "lidar.position",
+    "lidar.clock_offset_s",
+    "lidars",
+    "truck.variation",
+    "truck.payload",
+    "truck_pose_source",
+    "scene.roughness",
+];
+const KEYFRAME_FACTORS: [&str; 4] = ["articulation", "truck_z", "truck_pitch", "truck_roll"];
+
+fn keys_of(set: &[String]) -> Vec<String> {
+    set.iter()
+        .map(|s| s.split_once('=').unwrap().0.to_string())
+        .collect()
+}
+
+#[test]
+fn the_realistic_generators_draw_every_factor_and_vary_it() {
+    let mut keys = std::collections::BTreeMap::<String, std::collections::BTreeSet<String>>::new();
+    let mut fields = std::collections::BTreeSet::new();
+    for file in [
+        "realistic/monte_carlo.toml",
+        "realistic/monte_carlo_truck.toml",
+    ] {
+        let runs = generate(&load(file)).unwrap();
+        for r in &runs {
+            for s in &r.sim_set {
+                let (k, v) = s.split_once('=').unwrap();
+                keys.entry(k.to_string()).or_default().insert(v.to_string());
+            }
+            for k in &r.scenario.keyframes {
+                for f in KEYFRAME_FACTORS {
+                    if let Some(v) = k.clone().field_mut(f).and_then(|v| *v)
+                        && v != 0.0
+                    {
+                        fields.insert(f);
+                    }
+                }
+            }
+        }
+    }
+    for f in FACTORS {
+        let values = keys.get(f).unwrap_or_else(|| panic!("{f} is not drawn"));
+        assert!(values.len() >= 2, "{f} takes one value only: {values:?}");
+    }
+    for f in KEYFRAME_FACTORS {
+        assert!(fields.contains(f), "keyframe field {f} is not drawn");
+    }
+    // The held-out sets are the same generators with another seed.
+    for (a, b) in [
+        ("realistic/monte_carlo.toml", "realistic/monte_carlo_holdout.toml"),
+        ("realistic/monte_carlo_truck.toml", "realistic/monte_carlo_truck_holdout.toml"),
+    ] {
+        let (mut ta, tb) = (load(a), load(b));
+        assert_ne!(ta["seed"], tb["seed"]);
+        ta.insert("seed".into(), tb["seed"].clone());
+        ta.insert("name".into(), tb["name"].clone());
+        assert_eq!(ta, tb, "{b} is {a} with another seed and name");
+        let (ra, rb) = (generate(&load(a)).unwrap(), generate(&tb).unwrap());
+        assert_ne!(ra[0].sim_set, rb[0].sim_set);
+    }
+}
+
+#[test]
+fn the_realistic_named_scenarios_use_every_factor() {
+    let dir = format!("{}/../../config/scenarios/realistic", env!("CARGO_MANIFEST_DIR"));
+    let suite: toml::Table =
+        toml::from_str(&std::fs::read_to_string(format!("{dir}/suite.toml")).unwrap()).unwrap();
+    let mut keys = std::collections::BTreeSet::new();
+    let mut fields = std::collections::BTreeSet::new();
+    let mut rear = false;
+    for f in suite["scenarios"].as_array().unwrap() {
+        let text = std::fs::read_to_string(format!("{dir}/{}", f.as_str().unwrap())).unwrap();
+        let file: ScenarioFile = toml::from_str(&text).unwrap();
+        keys.extend(keys_of(&file.sim_set()));
+        rear |= file.pose_frame == lhd_sim::scenario::PoseFrame::Rear;
+        for k in &file.keyframes {
+            for f in KEYFRAME_FACTORS {
+                if k.clone().field_mut(f).and_then(|v| *v).is_some_and(|v| v != 0.0) {
+                    fields.insert(f);
+                }
+            }
+        }
+    }
+    // The named suite leaves these to the generators: resolution, mount, clock, roughness.
+    for f in FACTORS.iter().filter(|f| {
+        !matches!(
+            **f,
+            "lidar.azimuth_resolution_deg"
+                | "lidar.position"
+                | "lidar.clock_offset_s"
+                | "scene.roughness"
+                | "lidar.rosette"
+        )
+    }) {
+        assert!(keys.contains(*f), "no named scenario sets {f}");
+    }
+    assert!(rear, "no scenario places the rear frame");
+    assert!(fields.contains("articulation") && fields.contains("truck_pitch"));
 }
