@@ -24,11 +24,10 @@ fn set(table: &mut toml::Table, key: &str, value: toml::Value) {
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let path = args.get(1).expect("usage: scenario_report FILE [STEP] [--frames]");
-    let step: f64 = args
-        .get(2)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(0.5);
+    let path = args
+        .get(1)
+        .expect("usage: scenario_report FILE [STEP] [--frames]");
+    let step: f64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(0.5);
     let frames = args.iter().any(|a| a == "--frames");
     let mut table: toml::Table =
         toml::from_str(&std::fs::read_to_string("config/sim.toml").expect("config/sim.toml"))

@@ -526,7 +526,8 @@ pub struct LidarConfig {
     /// again at the beam's edges and return the energy-weighted mean range (mixed pixels).
     #[serde(default)]
     pub beam_divergence_mrad: f64,
-    /// Range jump to a neighbouring ray that makes a ray an edge ray (for the divergence), m.
+    /// Range jump to a neighbouring ray on another body (or of a fifth of the range on the same
+    /// body) that makes a ray an edge ray (for the divergence), m.
     #[serde(default = "tenth")]
     pub mixed_pixel_min_jump: f64,
     /// Range at which half of the returns from a surface seen head-on are lost, m (0: no loss

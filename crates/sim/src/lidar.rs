@@ -37,6 +37,7 @@ mod grid;
 mod pattern;
 pub mod presets;
 
+use grid::RayHit;
 pub use grid::View;
 use pattern::Rays;
 pub(crate) use pattern::multibeam_beams as pattern_beams;
@@ -143,6 +144,37 @@ pub fn cast_ray_mesh_triangle(
             },
         )
         .map(|(prim, toi)| (toi, prim))
+}
+
+/// Two-sided Moller-Trumbore: the range of the ray `origin + t dir` to the triangle, if it meets
+/// it at `t >= 0`.
+fn ray_triangle(
+    origin: &Point3<f64>,
+    dir: &Vector3<f64>,
+    a: &Point3<f64>,
+    b: &Point3<f64>,
+    c: &Point3<f64>,
+) -> Option<f64> {
+    let e1 = b - a;
+    let e2 = c - a;
+    let p = dir.cross(&e2);
+    let det = e1.dot(&p);
+    if det.abs() < 1e-300 {
+        return None;
+    }
+    let inv_det = 1.0 / det;
+    let s = origin - a;
+    let u = s.dot(&p) * inv_det;
+    if !(0.0..=1.0).contains(&u) {
+        return None;
+    }
+    let q = s.cross(&e1);
+    let v = dir.dot(&q) * inv_det;
+    if v < 0.0 || u + v > 1.0 {
+        return None;
+    }
+    let toi = e2.dot(&q) * inv_det;
+    (toi >= 0.0).then_some(toi)
 }
 
 /// |cos| of the angle between a unit direction and triangle `tri`'s normal.
@@ -432,20 +464,20 @@ impl Lidar {
     }
 
     /// As [`cast_exact`](Self::cast_exact), starting from a known hit (range and label) that only
-    /// a nearer surface can replace; also returns the incidence cosine of a new hit (1 when the
-    /// start stands).
+    /// a nearer surface can replace; also returns the incidence and the triangle of a new hit
+    /// ([`RayHit::none`] when the start stands).
     fn cast_from(
         &self,
         lidar_in_world: &Isometry3<f64>,
         dir_l: &Vector3<f64>,
         targets: &[Prepared<'_>],
         (mut best, mut label): (f64, Option<Hit>),
-    ) -> Option<(f64, Hit, f64)> {
+    ) -> Option<(f64, Hit, RayHit)> {
         let origin = Point3::from(lidar_in_world.translation.vector);
         let dir = lidar_in_world.rotation * dir_l;
         let inv_dir = Vector3::new(1.0 / dir.x, 1.0 / dir.y, 1.0 / dir.z);
-        let mut cos = 1.0;
-        for t in targets {
+        let mut found = RayHit::none();
+        for (ti, t) in targets.iter().enumerate() {
             // World bounding box first: most rays miss most bodies.
             if !slab_hit(&t.lo, &t.hi, &origin, &dir, &inv_dir, best) {
                 continue;
@@ -465,10 +497,14 @@ impl Lidar {
             {
                 best = toi;
                 label = Some(t.target.hit);
-                cos = incidence(t.target.mesh, tri, &local_dir);
+                found = RayHit {
+                    cos: incidence(t.target.mesh, tri, &local_dir),
+                    target: ti as u32,
+                    tri,
+                };
             }
         }
-        label.map(|h| (best, h, cos))
+        label.map(|h| (best, h, found))
     }
 
     /// Precomputes what every ray needs of the targets (inverse poses, world boxes).
@@ -509,13 +545,13 @@ impl Lidar {
     }
 
     /// Nearest hits of the rays `dirs` in the views (each ray in its slice's view), from the
-    /// rigid bodies' ranges; with `want_cos` also the incidence cosines.
+    /// rigid bodies' ranges; with `want_hits` also their incidence and triangles.
     fn cast_buffers(
         &self,
         views: &[View<'_>],
         dirs: &[Vector3<f64>],
-        want_cos: bool,
-    ) -> (Vec<f64>, Vec<Option<Hit>>, Vec<f64>) {
+        want_hits: bool,
+    ) -> (Vec<f64>, Vec<Option<Hit>>, Vec<RayHit>) {
         let max = self.config.max_range;
         let n = dirs.len();
         let (mut best, mut label) = match &self.rigid {
@@ -525,19 +561,23 @@ impl Lidar {
                 .unzip(),
             _ => (vec![max; n], vec![None; n]),
         };
-        let mut cos = if want_cos { vec![1.0; n] } else { Vec::new() };
+        let mut hits = if want_hits {
+            vec![RayHit::none(); n]
+        } else {
+            Vec::new()
+        };
         match &self.grid {
             Some(g) => g.cast(
                 views,
                 max,
                 &mut best,
                 &mut label,
-                want_cos.then_some(cos.as_mut_slice()),
+                want_hits.then_some(hits.as_mut_slice()),
             ),
             None => {
                 let prepared: Vec<Vec<Prepared<'_>>> =
                     views.iter().map(|v| Self::prepare(&v.targets)).collect();
-                let out: Vec<(f64, Option<Hit>, f64)> = dirs
+                let out: Vec<(f64, Option<Hit>, RayHit)> = dirs
                     .par_iter()
                     .enumerate()
                     .with_min_len(256)
@@ -549,21 +589,21 @@ impl Lidar {
                             &prepared[v],
                             (best[k], label[k]),
                         ) {
-                            Some((r, h, c)) => (r, Some(h), c),
-                            None => (max, None, 1.0),
+                            Some((r, h, x)) => (r, Some(h), x),
+                            None => (max, None, RayHit::none()),
                         }
                     })
                     .collect();
-                for (k, (r, h, c)) in out.into_iter().enumerate() {
+                for (k, (r, h, x)) in out.into_iter().enumerate() {
                     best[k] = r;
                     label[k] = h;
-                    if want_cos {
-                        cos[k] = c;
+                    if want_hits {
+                        hits[k] = x;
                     }
                 }
             }
         }
-        (best, label, cos)
+        (best, label, hits)
     }
 
     /// Neighbours of ray `k` in the pattern (left, right, below, above; or the previous and next
@@ -590,29 +630,62 @@ impl Lidar {
         }
     }
 
-    /// Beam divergence: rays whose range jumps against a neighbour's are cast again at the
-    /// beam's four edges (half the divergence off the axis, in azimuth and in elevation) and
-    /// return the mean of the hit ranges weighted by 1 / r^2 (the centre counting twice): points
-    /// between an edge and what is behind it, and objects that look wider than they are.
+    /// Beam divergence: rays at an edge are cast again at the beam's edges (half the divergence
+    /// off the axis, across the edge: in azimuth against a left or right neighbour, in elevation
+    /// against one below or above) and return the mean of the hit ranges weighted by 1 / r^2
+    /// (the centre counting twice): points between an edge and what is behind it, and objects
+    /// that look wider than they are. An edge is a range jump of more than
+    /// `mixed_pixel_min_jump` to a neighbour that hit another body (or nothing), or of more than
+    /// a fifth of the range on the same body (a surface seen edge-on is not an edge).
     fn mix_edges(
         &self,
         views: &[View<'_>],
         dirs: &[Vector3<f64>],
         best: &mut [f64],
         label: &mut [Option<Hit>],
+        hits: &[RayHit],
     ) {
         let c = &self.config;
         let half = c.beam_divergence_mrad * 1e-3 / 2.0;
         let max = c.max_range;
         let n = dirs.len();
         let range = |k: usize| if label[k].is_some() { best[k] } else { max };
-        let edges: Vec<usize> = (0..n)
-            .filter(|&k| {
-                self.neighbours(k, n)
-                    .iter()
-                    .flatten()
-                    .any(|&m| (range(k) - range(m)).abs() > c.mixed_pixel_min_jump)
-            })
+        let jump = |k: usize, m: usize| {
+            let (a, b) = (range(k), range(m));
+            let d = (a - b).abs();
+            d > c.mixed_pixel_min_jump && (label[k] != label[m] || d > 0.2 * a.min(b))
+        };
+        // Edge rays with the directions to probe: bit 1 across columns, bit 2 across rows (the
+        // rosette's neighbours are the previous and next points: both).
+        let mut mask = vec![0u8; n];
+        match &self.rays {
+            Rays::Fixed { layout, .. } => {
+                let n_az = layout.n_az.max(1);
+                for k in 0..n {
+                    if (k + 1) % n_az != 0 && k + 1 < n && jump(k, k + 1) {
+                        mask[k] |= 1;
+                        mask[k + 1] |= 1;
+                    }
+                    if k + n_az < n && jump(k, k + n_az) {
+                        mask[k] |= 2;
+                        mask[k + n_az] |= 2;
+                    }
+                }
+            }
+            Rays::Rosette { .. } => {
+                for k in 0..n.saturating_sub(1) {
+                    if jump(k, k + 1) {
+                        mask[k] = 3;
+                        mask[k + 1] = 3;
+                    }
+                }
+            }
+        }
+        let edges: Vec<(usize, u8)> = mask
+            .iter()
+            .enumerate()
+            .filter(|(_, m)| **m != 0)
+            .map(|(k, m)| (k, *m))
             .collect();
         if edges.is_empty() {
             return;
@@ -621,8 +694,18 @@ impl Lidar {
             views.iter().map(|v| Self::prepare(&v.targets)).collect();
         let mixed: Vec<(usize, Option<(f64, Hit)>)> = edges
             .par_iter()
-            .map(|&k| {
+            .map(|&(k, mask)| {
                 let d = dirs[k];
+                // A beam's edge lies between its ray and the neighbours': nothing it meets is
+                // farther than the farthest of them (a margin for the slope between), so the
+                // casts stop there.
+                let reach = self
+                    .neighbours(k, n)
+                    .iter()
+                    .flatten()
+                    .map(|&m| range(m))
+                    .fold(range(k), f64::max);
+                let bound = (reach * 1.1 + 0.5).min(max);
                 let v = self.slice_of_ray(k).min(views.len() - 1);
                 let side = Vector3::z().cross(&d);
                 let side = if side.norm() > 1e-9 {
@@ -645,17 +728,60 @@ impl Lidar {
                 if let Some(h) = label[k] {
                     add(best[k], h, 2.0);
                 }
-                for off in [side * half, -side * half, up * half, -up * half] {
+                let offsets = [
+                    (1, side * half),
+                    (1, -side * half),
+                    (2, up * half),
+                    (2, -up * half),
+                ];
+                // The triangles the ray and its neighbours hit: a sub-ray between them meets one
+                // of them, or else is cast in full.
+                let mut candidates: Vec<(u32, u32)> = std::iter::once(k)
+                    .chain(self.neighbours(k, n).into_iter().flatten())
+                    .filter(|&m| hits[m].target != RayHit::NONE)
+                    .map(|m| (hits[m].target, hits[m].tri))
+                    .collect();
+                candidates.sort_unstable();
+                candidates.dedup();
+                let open = std::iter::once(k)
+                    .chain(self.neighbours(k, n).into_iter().flatten())
+                    .any(|m| label[m].is_none());
+                let view = &views[v];
+                let origin = Point3::from(view.lidar_in_world.translation.vector);
+                for (_, off) in offsets.iter().filter(|(bit, _)| mask & bit != 0) {
                     let sub = (d + off).normalize();
                     let rigid = self.rigid_mesh.as_ref().and_then(|(m, h)| {
                         let o = Point3::from(self.mount.translation.vector);
                         cast_ray_mesh(m, &o, &(self.mount.rotation * sub), max)
                             .map(|r| (r, Some(*h)))
                     });
-                    let start = rigid.unwrap_or((max, None));
-                    if let Some((r, h, _)) =
-                        self.cast_from(&views[v].lidar_in_world, &sub, &prepared[v], start)
-                    {
+                    let mut met = rigid.is_some();
+                    let (mut r_best, mut h_best) = rigid.unwrap_or((bound, None));
+                    let dir = view.lidar_in_world.rotation * sub;
+                    for &(ti, tri) in &candidates {
+                        let t = &view.targets[ti as usize];
+                        let idx = t.mesh.indices()[tri as usize];
+                        let vs = t.mesh.vertices();
+                        let [a, b, c] = idx.map(|i| t.pose * vs[i as usize]);
+                        if let Some(toi) = ray_triangle(&origin, &dir, &a, &b, &c)
+                            && toi < r_best
+                        {
+                            r_best = toi;
+                            h_best = Some(t.hit);
+                            met = true;
+                        }
+                    }
+                    let found = if met {
+                        h_best.map(|h| (r_best, h))
+                    } else if open {
+                        // Between a ray that met nothing and one that met a surface the
+                        // sub-ray met none of them: nothing.
+                        None
+                    } else {
+                        self.cast_from(&view.lidar_in_world, &sub, &prepared[v], (r_best, h_best))
+                            .map(|(r, h, _)| (r, h))
+                    };
+                    if let Some((r, h)) = found {
                         add(r, h, 1.0);
                     }
                 }
@@ -693,9 +819,11 @@ impl Lidar {
         let c = &self.config;
         let (dirs, times) = self.rays_at(stamp);
         let want_cos = c.dropout_range_50 > 0.0;
-        let (mut best, mut label, cos) = self.cast_buffers(views, &dirs, want_cos);
-        if c.beam_divergence_mrad > 0.0 {
-            self.mix_edges(views, &dirs, &mut best, &mut label);
+        let divergence = c.beam_divergence_mrad > 0.0;
+        let (mut best, mut label, ray_hits) =
+            self.cast_buffers(views, &dirs, want_cos || divergence);
+        if divergence {
+            self.mix_edges(views, &dirs, &mut best, &mut label, &ray_hits);
         }
         let row_len = match &self.rays {
             Rays::Fixed { layout, .. } => layout.n_az.max(1),
@@ -776,8 +904,15 @@ impl Lidar {
                     if let Some(g) = rng2.as_mut() {
                         let u_energy: f64 = g.random();
                         if want_cos && let Some((r, _)) = surface {
-                            let r50 = c.dropout_range_50 * cos[row * row_len + k].sqrt();
-                            let p = 1.0 / (1.0 + (r / r50.max(1e-9)).powf(c.dropout_sharpness));
+                            let r50 = c.dropout_range_50 * ray_hits[row * row_len + k].cos.sqrt();
+                            let x = r / r50.max(1e-9);
+                            let k = c.dropout_sharpness;
+                            let xk = if k == k.round() && k.abs() < 64.0 {
+                                x.powi(k as i32)
+                            } else {
+                                x.powf(k)
+                            };
+                            let p = 1.0 / (1.0 + xk);
                             if u_energy >= p {
                                 surface = None;
                             }

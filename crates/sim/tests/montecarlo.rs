@@ -306,8 +306,14 @@ fn the_realistic_generators_draw_every_factor_and_vary_it() {
     }
     // The held-out sets are the same generators with another seed.
     for (a, b) in [
-        ("realistic/monte_carlo.toml", "realistic/monte_carlo_holdout.toml"),
-        ("realistic/monte_carlo_truck.toml", "realistic/monte_carlo_truck_holdout.toml"),
+        (
+            "realistic/monte_carlo.toml",
+            "realistic/monte_carlo_holdout.toml",
+        ),
+        (
+            "realistic/monte_carlo_truck.toml",
+            "realistic/monte_carlo_truck_holdout.toml",
+        ),
     ] {
         let (mut ta, tb) = (load(a), load(b));
         assert_ne!(ta["seed"], tb["seed"]);
@@ -321,7 +327,10 @@ fn the_realistic_generators_draw_every_factor_and_vary_it() {
 
 #[test]
 fn the_realistic_named_scenarios_use_every_factor() {
-    let dir = format!("{}/../../config/scenarios/realistic", env!("CARGO_MANIFEST_DIR"));
+    let dir = format!(
+        "{}/../../config/scenarios/realistic",
+        env!("CARGO_MANIFEST_DIR")
+    );
     let suite: toml::Table =
         toml::from_str(&std::fs::read_to_string(format!("{dir}/suite.toml")).unwrap()).unwrap();
     let mut keys = std::collections::BTreeSet::new();
@@ -334,7 +343,11 @@ fn the_realistic_named_scenarios_use_every_factor() {
         rear |= file.pose_frame == lhd_sim::scenario::PoseFrame::Rear;
         for k in &file.keyframes {
             for f in KEYFRAME_FACTORS {
-                if k.clone().field_mut(f).and_then(|v| *v).is_some_and(|v| v != 0.0) {
+                if k.clone()
+                    .field_mut(f)
+                    .and_then(|v| *v)
+                    .is_some_and(|v| v != 0.0)
+                {
                     fields.insert(f);
                 }
             }

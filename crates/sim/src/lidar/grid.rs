@@ -43,6 +43,31 @@ pub struct View<'a> {
     pub targets: Vec<Target<'a>>,
 }
 
+/// What a ray's nearest hit was, besides its range: the incidence and the triangle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct RayHit {
+    /// |cos| of the incidence angle.
+    pub cos: f64,
+    /// Index of the target in the views' target lists ([`RayHit::NONE`]: not from a target).
+    pub target: u32,
+    /// Index of the triangle in that target's mesh.
+    pub tri: u32,
+}
+
+impl RayHit {
+    /// No target's triangle (nothing hit, or a body rigid with the sensor).
+    pub const NONE: u32 = u32::MAX;
+
+    /// A ray without a target's hit.
+    pub const fn none() -> Self {
+        Self {
+            cos: 1.0,
+            target: Self::NONE,
+            tri: 0,
+        }
+    }
+}
+
 /// The rows of a grid: uniform elevations, or a table of them (ascending).
 #[derive(Clone, Debug)]
 pub(crate) enum Rows {
@@ -127,6 +152,8 @@ pub(crate) struct Sector {
     /// Widened bounds of `w = z / x` over the sector's rays: with `u_range` they make four planes
     /// through the optical centre that enclose every ray of the sector.
     w_range: (f64, f64),
+    /// Column coordinates of `u_range`'s ends (the clamped column of every vertex beyond them).
+    col_edges: (f64, f64),
 }
 
 /// The ray grid's geometry, precomputed by [`super::Lidar::new`].
@@ -142,6 +169,8 @@ pub(crate) struct Grid {
     shifts: Vec<f64>,
     shift_range: (f64, f64),
     sectors: Vec<Sector>,
+    /// Split in time slices.
+    sliced: bool,
     /// Ray directions in their sector's frame, row-major like the LiDAR's.
     dirs: Vec<Vector3<f64>>,
 }
@@ -238,6 +267,8 @@ struct Projected<'a> {
     hit: Hit,
     /// The sector's columns.
     cols: (usize, usize),
+    /// The target's index in the views.
+    target: u32,
 }
 
 impl Grid {
@@ -290,6 +321,7 @@ impl Grid {
                     }
                     ((-widen(-u0), widen(u1)), (-widen(-w0), widen(w1)))
                 };
+                let col = |phi: f64| (az_c + phi - az0) / az_step - 0.5;
                 sectors.push(Sector {
                     cols: (first, last),
                     slice,
@@ -297,6 +329,7 @@ impl Grid {
                     az_c,
                     u_range,
                     w_range,
+                    col_edges: (col(fast_atan(u_range.0)), col(fast_atan(u_range.1))),
                 });
                 first = last + 1;
             }
@@ -323,6 +356,7 @@ impl Grid {
             shifts: layout.shifts.clone(),
             shift_range,
             sectors,
+            sliced: slices > 1,
             dirs,
         }
     }
@@ -331,14 +365,15 @@ impl Grid {
     /// view of its time slice; one view: the whole scan at one instant), into `best` and
     /// `label`, and with `cos` the cosine of the incidence angle of the hit: they come in holding
     /// each ray's current range (e.g. `max_range`) and label, and a ray's entry is replaced only
-    /// by a strictly nearer surface. Triangles farther than `max_range` are culled.
+    /// by a strictly nearer surface. Triangles farther than `max_range` are culled. With `hits`,
+    /// each replaced ray also gets its incidence and triangle.
     pub(crate) fn cast(
         &self,
         views: &[View<'_>],
         max_range: f64,
         best: &mut [f64],
         label: &mut [Option<Hit>],
-        cos: Option<&mut [f64]>,
+        hits: Option<&mut [RayHit]>,
     ) {
         let world_to_l: Vec<Isometry3<f64>> =
             views.iter().map(|v| v.lidar_in_world.inverse()).collect();
@@ -355,55 +390,98 @@ impl Grid {
                     (s.to_sector * to_l.translation.vector).into(),
                     s.to_sector * to_l.rotation,
                 );
-                let (verts, seen): (Vec<Point3<f64>>, Vec<Seen>) = t
-                    .mesh
-                    .vertices()
-                    .par_iter()
-                    .with_min_len(4096)
-                    .map(|v| {
-                        let p = to_s * v;
-                        (p, self.seen(s, &p))
-                    })
-                    .unzip();
                 let m = projected.len() as u32;
                 let indices = t.mesh.indices();
-                let chunks: Vec<Vec<Record>> = indices
-                    .par_chunks(4096)
-                    .enumerate()
-                    .map(|(c, tris)| {
-                        let mut out = Vec::new();
-                        for (n, t) in tris.iter().enumerate() {
-                            let n = (c * 4096 + n) as u32;
-                            let v = t.map(|k| &seen[k as usize]);
-                            if v[0].code & v[1].code & v[2].code != 0 {
-                                // All three corners outside one plane of the view.
-                                continue;
+                let record = |n: u32, tri: &[Point3<f64>; 3], v: [&Seen; 3]| {
+                    self.footprint(s, tri, v, max_range)
+                        .map(|(i0, i1, j0, j1, c0, c1)| Record {
+                            mesh: m,
+                            tri: n,
+                            i0,
+                            i1,
+                            j0,
+                            j1,
+                            c0,
+                            c1,
+                        })
+                };
+                let (verts, chunks): (Vec<Point3<f64>>, Vec<Vec<Record>>) = if self.sliced {
+                    // Many narrow sectors, most of every mesh outside each: the rotation as a
+                    // matrix (half the flops of the quaternion's), only the side codes for every
+                    // vertex, the projection of the corners of the triangles kept.
+                    let r = to_s.rotation.to_rotation_matrix();
+                    let tr = to_s.translation.vector;
+                    let (verts, codes): (Vec<Point3<f64>>, Vec<u8>) = t
+                        .mesh
+                        .vertices()
+                        .par_iter()
+                        .with_min_len(4096)
+                        .map(|v| {
+                            let p = Point3::from(r * v.coords + tr);
+                            (p, self.code(s, &p))
+                        })
+                        .unzip();
+                    let chunks = indices
+                        .par_chunks(4096)
+                        .enumerate()
+                        .map(|(c, tris)| {
+                            let mut out = Vec::new();
+                            for (n, t) in tris.iter().enumerate() {
+                                let k = t.map(|k| k as usize);
+                                if codes[k[0]] & codes[k[1]] & codes[k[2]] != 0 {
+                                    continue;
+                                }
+                                let tri = k.map(|k| verts[k]);
+                                let seen = tri.map(|p| self.seen(s, &p));
+                                let n = (c * 4096 + n) as u32;
+                                if let Some(rec) = record(n, &tri, [&seen[0], &seen[1], &seen[2]]) {
+                                    out.push(rec);
+                                }
                             }
-                            let tri = t.map(|k| verts[k as usize]);
-                            if let Some((i0, i1, j0, j1, c0, c1)) =
-                                self.footprint(s, &tri, v, max_range)
-                            {
-                                out.push(Record {
-                                    mesh: m,
-                                    tri: n,
-                                    i0,
-                                    i1,
-                                    j0,
-                                    j1,
-                                    c0,
-                                    c1,
-                                });
+                            out
+                        })
+                        .collect();
+                    (verts, chunks)
+                } else {
+                    let (verts, seen): (Vec<Point3<f64>>, Vec<Seen>) = t
+                        .mesh
+                        .vertices()
+                        .par_iter()
+                        .with_min_len(4096)
+                        .map(|v| {
+                            let p = to_s * v;
+                            (p, self.seen(s, &p))
+                        })
+                        .unzip();
+                    let chunks = indices
+                        .par_chunks(4096)
+                        .enumerate()
+                        .map(|(c, tris)| {
+                            let mut out = Vec::new();
+                            for (n, t) in tris.iter().enumerate() {
+                                let n = (c * 4096 + n) as u32;
+                                let v = t.map(|k| &seen[k as usize]);
+                                if v[0].code & v[1].code & v[2].code != 0 {
+                                    // All three corners outside one plane of the view.
+                                    continue;
+                                }
+                                let tri = t.map(|k| verts[k as usize]);
+                                if let Some(rec) = record(n, &tri, v) {
+                                    out.push(rec);
+                                }
                             }
-                        }
-                        out
-                    })
-                    .collect();
+                            out
+                        })
+                        .collect();
+                    (verts, chunks)
+                };
                 records.extend(chunks.into_iter().flatten());
                 projected.push(Projected {
                     indices,
                     verts,
                     hit: t.hit,
                     cols: s.cols,
+                    target: ti as u32,
                 });
             }
         }
@@ -419,19 +497,19 @@ impl Grid {
         let band = |b: usize,
                     best: &mut [f64],
                     label: &mut [Option<Hit>],
-                    cos: Option<&mut [f64]>| {
-            match cos {
-                Some(c) => self.band::<true>(b, &bins[b], &records, &projected, best, label, c),
+                    hits: Option<&mut [RayHit]>| {
+            match hits {
+                Some(h) => self.band::<true>(b, &bins[b], &records, &projected, best, label, h),
                 None => self.band::<false>(b, &bins[b], &records, &projected, best, label, &mut []),
             }
         };
-        match cos {
-            Some(cos) => best
+        match hits {
+            Some(hits) => best
                 .par_chunks_mut(band_len)
                 .zip(label.par_chunks_mut(band_len))
-                .zip(cos.par_chunks_mut(band_len))
+                .zip(hits.par_chunks_mut(band_len))
                 .enumerate()
-                .for_each(|(b, ((best, label), cos))| band(b, best, label, Some(cos))),
+                .for_each(|(b, ((best, label), hits))| band(b, best, label, Some(hits))),
             None => best
                 .par_chunks_mut(band_len)
                 .zip(label.par_chunks_mut(band_len))
@@ -442,7 +520,7 @@ impl Grid {
 
     /// The rays of band `b` against its triangles, in order.
     #[allow(clippy::too_many_arguments)]
-    fn band<const COS: bool>(
+    fn band<const HITS: bool>(
         &self,
         b: usize,
         bin: &[u32],
@@ -450,7 +528,7 @@ impl Grid {
         projected: &[Projected<'_>],
         best: &mut [f64],
         label: &mut [Option<Hit>],
-        cos: &mut [f64],
+        hits: &mut [RayHit],
     ) {
         let r0 = b * BAND_ROWS;
         let r1 = (r0 + BAND_ROWS).min(self.n_el) - 1;
@@ -468,7 +546,12 @@ impl Grid {
             let s = -a.coords;
             let q = s.cross(&e1);
             let e2q = e2.dot(&q);
-            let inv_area = if COS { 1.0 / e1.cross(&e2).norm() } else { 0.0 };
+            let inv_area = if HITS {
+                1.0 / e1.cross(&e2).norm()
+            } else {
+                0.0
+            };
+            let (target, tri) = (p.target, rec.tri);
             let (e1, e2, s, q) = (e1.data.0[0], e2.data.0[0], s.data.0[0], q.data.0[0]);
             for j in (rec.j0 as usize).max(r0)..=(rec.j1 as usize).min(r1) {
                 let row = j * self.n_az;
@@ -514,14 +597,18 @@ impl Grid {
                     let toi = e2q * inv_det;
                     (toi >= 0.0 && toi < best).then_some((toi, det.abs()))
                 };
-                if COS {
-                    let cos = &mut cos[local + i0..=local + i1];
-                    for (((d, best), label), cos) in dirs.iter().zip(best).zip(label).zip(cos) {
+                if HITS {
+                    let hits = &mut hits[local + i0..=local + i1];
+                    for (((d, best), label), hit) in dirs.iter().zip(best).zip(label).zip(hits) {
                         if let Some((toi, det)) = test(d, *best) {
                             *best = toi;
                             *label = Some(p_hit);
                             // |det| = |d . (e1 x e2)|: the cosine times the doubled area.
-                            *cos = det * inv_area;
+                            *hit = RayHit {
+                                cos: det * inv_area,
+                                target,
+                                tri,
+                            };
                         }
                     }
                 } else {
@@ -539,6 +626,29 @@ impl Grid {
     /// Column coordinate (column index + fraction) of sector azimuth `phi`.
     fn col(&self, s: &Sector, phi: f64) -> f64 {
         (s.az_c + phi - self.az0) / self.az_step - 0.5
+    }
+
+    /// Which planes of the sector's view a vertex (in the sector frame) is outside.
+    fn code(&self, s: &Sector, p: &Point3<f64>) -> u8 {
+        if p.x < DELTA {
+            return BEHIND;
+        }
+        const TOL: f64 = 1e-12;
+        let ((u0, u1), (w0, w1)) = (s.u_range, s.w_range);
+        let mut code = 0;
+        if u0 * p.x - p.y > TOL {
+            code |= LEFT;
+        }
+        if p.y - u1 * p.x > TOL {
+            code |= RIGHT;
+        }
+        if w0 * p.x - p.z > TOL {
+            code |= BELOW;
+        }
+        if p.z - w1 * p.x > TOL {
+            code |= ABOVE;
+        }
+        code
     }
 
     /// A vertex (in the sector frame) against the sector's view.
@@ -567,12 +677,16 @@ impl Grid {
             code |= ABOVE;
         }
         let (u, w) = (p.y / p.x, p.z / p.x);
-        Seen {
-            code,
-            u,
-            w,
-            col: self.col(s, fast_atan(mx(mn(u, u1), u0))),
-        }
+        // Beyond a side plane the column is that side's (the same clamp, without its arc
+        // tangent: most vertices of a narrow time slice are there).
+        let col = if code & LEFT != 0 {
+            s.col_edges.0
+        } else if code & RIGHT != 0 {
+            s.col_edges.1
+        } else {
+            self.col(s, fast_atan(mx(mn(u, u1), u0)))
+        };
+        Seen { code, u, w, col }
     }
 
     /// Columns and rows (inclusive) whose rays may meet the triangle (vertices in the sector
