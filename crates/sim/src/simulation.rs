@@ -7,14 +7,17 @@
 use nalgebra::{Isometry3, Point3, UnitQuaternion};
 
 use crate::SimError;
+use crate::config::Body;
 use crate::config::{PlanarPose, SimConfig};
 use crate::inclinometer::{self, InclinationSample};
+use crate::key::KeyPath;
 use crate::lhd::{LhdModel, LhdPoses, MachineState};
-use crate::lidar::{Frame, Hit, Lidar, Target};
-use crate::scenario::{Scenario, WorldState};
+use crate::lidar::{Frame, Hit, Lidar, Target, View};
+use crate::noise::hash;
+use crate::scenario::{PoseFrame, Scenario, WorldState};
 use crate::scene::Scene;
-use crate::truck::{TruckModel, truck_pose};
-use crate::truth::{self, Clearance};
+use crate::truck::{TruckModel, truck_pose_3d};
+use crate::truth::{self, ClassClearances, Clearance};
 
 /// Ground truth at one instant.
 #[derive(Clone, Debug, PartialEq)]
@@ -35,6 +38,23 @@ pub struct Truth {
     pub tunnel: Clearance,
     /// Bucket to truck.
     pub truck_clearance: Clearance,
+    /// Bucket to each class (walls, roof, floor, pile, truck, machine), each with its closest
+    /// pair. `tunnel` is the least of walls, roof, floor and pile; `truck_clearance` is `truck`.
+    pub classes: ClassClearances,
+}
+
+/// What the truck's pose publisher says at one instant (see `[truck_pose_source]`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TruckPoseEstimate {
+    /// The estimated `T_WT`.
+    pub in_world: Isometry3<f64>,
+    /// The estimated `T_BT` (relative to the LHD's base at the instant it describes).
+    pub in_base: Isometry3<f64>,
+    /// Its stamp, s of scenario time: the instant it describes (`stamp = "measured"`) or the
+    /// instant it is published (`"published"`).
+    pub stamp: f64,
+    /// The instant it describes, s.
+    pub describes: f64,
 }
 
 /// A simulated world playing a scenario.
@@ -46,7 +66,19 @@ pub struct Simulation {
     scene: Scene,
     lhd: LhdModel,
     truck: TruckModel,
-    lidar: Lidar,
+    /// The LiDARs: `[lidar]` first, then `[[lidars]]`.
+    lidars: Vec<Lidar>,
+    /// Per LiDAR: the machine's frames it must cast (those not rigid with it), with their labels.
+    moving_frames: Vec<Vec<MachineFrame>>,
+}
+
+/// One of the machine's frames, cast as a moving body by a LiDAR it is not rigid with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum MachineFrame {
+    Front,
+    Rear,
+    /// Both (the rosette: nothing is rigid with its changing rays; no articulation).
+    Chassis,
 }
 
 impl Simulation {
@@ -56,10 +88,44 @@ impl Simulation {
         scenario.check_joint_limits(&config.lhd)?;
         let scene = Scene::new(&config.scene)?;
         let lhd = LhdModel::new(&config.lhd)?;
-        let truck = TruckModel::new(&config.truck)?;
-        let mut lidar = Lidar::new(&config.lidar);
-        // The front and rear frames move with the sensor: their returns are the same every scan.
-        lidar.attach_rigid(&lhd.chassis, Hit::Chassis);
+        let truck = TruckModel::new(&config.truck, hash(&[config.scene.seed, 6]))?;
+        check_truck_on_the_floor(&scenario, &truck)?;
+        let articulates = scenario.articulates();
+        let mut lidars = Vec::new();
+        let mut moving_frames = Vec::new();
+        for (i, c) in config.sensors()?.iter().enumerate() {
+            let mut lidar = Lidar::try_new(c).map_err(|m| SimError::ConfigValue {
+                key: if i == 0 {
+                    KeyPath::dotted("lidar")
+                } else {
+                    KeyPath::default().key("lidars").index(i - 1)
+                },
+                message: m,
+            })?;
+            // The frame the sensor is on moves with it: its returns are the same every scan
+            // (both frames when the machine does not articulate). The other frame of an
+            // articulating machine is cast like the other bodies; so is everything for the
+            // rosette, whose rays change from scan to scan.
+            let (rigid, other, frame) = match (articulates, c.body) {
+                (false, _) => (&lhd.chassis, None, MachineFrame::Chassis),
+                (true, Body::Front) => (
+                    &lhd.front_frame,
+                    Some(MachineFrame::Rear),
+                    MachineFrame::Front,
+                ),
+                (true, Body::Rear) => (
+                    &lhd.rear_frame,
+                    Some(MachineFrame::Front),
+                    MachineFrame::Rear,
+                ),
+            };
+            let mut moving: Vec<MachineFrame> = other.into_iter().collect();
+            if !lidar.attach_rigid(rigid, Hit::Chassis) {
+                moving.insert(0, frame);
+            }
+            lidars.push(lidar);
+            moving_frames.push(moving);
+        }
         Ok(Self {
             config,
             scenario,
@@ -67,7 +133,8 @@ impl Simulation {
             scene,
             lhd,
             truck,
-            lidar,
+            lidars,
+            moving_frames,
         })
     }
 
@@ -101,9 +168,14 @@ impl Simulation {
         &self.truck
     }
 
-    /// The LiDAR model.
+    /// The first LiDAR (`[lidar]`).
     pub fn lidar(&self) -> &Lidar {
-        &self.lidar
+        &self.lidars[0]
+    }
+
+    /// Every LiDAR: `[lidar]` first, then `[[lidars]]` in order.
+    pub fn lidars(&self) -> &[Lidar] {
+        &self.lidars
     }
 
     /// Scenario length, s.
@@ -111,14 +183,34 @@ impl Simulation {
         self.scenario.duration()
     }
 
-    /// Everything that moves, at scenario time `t`.
+    /// Everything that moves, at scenario time `t`: the scenario's keyframes, with the front
+    /// frame placed from the rear frame's pose when the scenario gives that (`pose_frame =
+    /// "rear"`), and on a graded floor the machine's and the truck's height, pitch and roll from
+    /// the terrain under them (the keyframes' pitch, roll and truck height are added to those).
     pub fn world_at(&self, t: f64) -> WorldState {
-        self.scenario.state_at(t)
+        let mut w = self.scenario.state_at(t);
+        let m = &mut w.machine;
+        if self.scenario.pose_frame() == PoseFrame::Rear {
+            (m.x, m.y, m.yaw) = self.lhd.front_from_rear(m.x, m.y, m.yaw, m.articulation);
+        }
+        let terrain = self.scene.terrain();
+        if !terrain.is_level() {
+            let (pitch, roll) = terrain.attitude(m.x, m.y, m.yaw);
+            m.z = terrain.height(m.x, m.y);
+            m.pitch += pitch;
+            m.roll += roll;
+            let tr = w.truck;
+            let (pitch, roll) = terrain.attitude(tr.x, tr.y, tr.yaw);
+            w.truck_attitude.z += terrain.height(tr.x, tr.y);
+            w.truck_attitude.pitch += pitch;
+            w.truck_attitude.roll += roll;
+        }
+        w
     }
 
     /// The machine's true state at `t`.
     pub fn state_at(&self, t: f64) -> MachineState {
-        self.scenario.state_at(t).machine
+        self.world_at(t).machine
     }
 
     /// World poses of the LHD's bodies at `t`.
@@ -128,60 +220,112 @@ impl Simulation {
 
     /// `T_WT` at `t`.
     pub fn truck_in_world(&self, t: f64) -> Isometry3<f64> {
-        truck_pose(&self.scenario.state_at(t).truck)
+        let w = self.world_at(t);
+        truck_pose_3d(&w.truck, &w.truck_attitude)
     }
 
-    /// `T_BT`: the truck in the LHD's base frame at `t` (what `TRUCK_POSE` carries).
+    /// `T_BT`: the truck in the LHD's base frame at `t` (the true pose; what `TRUCK_POSE`
+    /// carries from an exact source).
     pub fn truck_pose_in_base(&self, t: f64) -> Isometry3<f64> {
-        let w = self.scenario.state_at(t);
-        w.machine.base_pose().inverse() * truck_pose(&w.truck)
+        let w = self.world_at(t);
+        w.machine.base_pose().inverse() * truck_pose_3d(&w.truck, &w.truck_attitude)
     }
 
-    /// `T_WL` at `t`.
+    /// `T_WL` of the first LiDAR at `t`.
     pub fn lidar_in_world(&self, t: f64) -> Isometry3<f64> {
-        self.state_at(t).base_pose() * self.lidar.mount()
+        self.sensor_in_world(0, &self.world_at(t))
     }
 
-    /// Scan period, s.
+    /// `T_WL` of LiDAR `i` in the state `w`.
+    pub fn sensor_in_world(&self, i: usize, w: &WorldState) -> Isometry3<f64> {
+        let lidar = &self.lidars[i];
+        let poses = self.lhd.poses(&w.machine);
+        match lidar.config().body {
+            Body::Front => poses.base * lidar.mount(),
+            Body::Rear => poses.rear * lidar.mount(),
+        }
+    }
+
+    /// Scan period of the first LiDAR, s.
     pub fn lidar_period(&self) -> f64 {
         1.0 / self.config.lidar.rate_hz
     }
 
-    /// The scan captured at scenario time `t` (all rays at that instant). Its noise depends only on
+    /// The first LiDAR's scan captured at scenario time `t`. Its noise depends only on
     /// `(seed, t rounded to the microsecond)`.
     pub fn lidar_frame(&self, t: f64) -> Frame {
         self.lidar_frame_keyed(t, (t * 1e6).round() as i64)
     }
 
-    /// The scan at scenario time `t` with its noise drawn from `(seed, noise_key)`; a publisher
-    /// that loops a scenario keys each scan by its wall-clock stamp so loops differ.
+    /// The first LiDAR's scan at scenario time `t` with its noise drawn from `(seed, noise_key)`;
+    /// a publisher that loops a scenario keys each scan by its wall-clock stamp so loops differ.
     pub fn lidar_frame_keyed(&self, t: f64, noise_key: i64) -> Frame {
-        let w = self.scenario.state_at(t);
-        let poses = self.lhd.poses(&w.machine);
-        self.lidar.scan(
-            &(poses.base * self.lidar.mount()),
-            &self.lidar_targets(&w),
-            self.seed,
-            noise_key,
-            t,
-        )
+        self.sensor_frame_keyed(0, t, noise_key)
     }
 
-    /// Noise-free nearest hit (range, label) of every ray of the scan at `t`, row-major: what
-    /// the surfaces alone return, before dust, dropouts, range noise and the range limits.
+    /// LiDAR `i`'s scan captured at scenario time `t` (its rays from `t` on when they fire over
+    /// time): points in that sensor's frame, its id, its stamp with its clock offset, each
+    /// point's firing time. Noise from `(seed of sensor i, t to the microsecond)`.
+    pub fn sensor_frame(&self, i: usize, t: f64) -> Frame {
+        self.sensor_frame_keyed(i, t, (t * 1e6).round() as i64)
+    }
+
+    /// Every LiDAR's scan at `t`.
+    pub fn lidar_frames(&self, t: f64) -> Vec<Frame> {
+        (0..self.lidars.len())
+            .map(|i| self.sensor_frame(i, t))
+            .collect()
+    }
+
+    /// LiDAR `i`'s scan at `t` with its noise drawn from `(seed of sensor i, noise_key)`; the
+    /// first sensor's seed is the simulation's, the others' are derived from it.
+    pub fn sensor_frame_keyed(&self, i: usize, t: f64, noise_key: i64) -> Frame {
+        let lidar = &self.lidars[i];
+        let views = self.views(i, t);
+        let seed = if i == 0 {
+            self.seed
+        } else {
+            hash(&[self.seed, i as u64, 0x5e45])
+        };
+        lidar.scan_views(&views, seed, noise_key, t)
+    }
+
+    /// The time slices' views of LiDAR `i`'s scan at `t`: the sensor and the bodies at each
+    /// slice's instant.
+    pub fn views(&self, i: usize, t: f64) -> Vec<View<'_>> {
+        self.lidars[i]
+            .slice_times()
+            .into_iter()
+            .map(|dt| {
+                let w = self.world_at(t + dt);
+                View {
+                    lidar_in_world: self.sensor_in_world(i, &w),
+                    targets: self.sensor_targets(i, &w),
+                }
+            })
+            .collect()
+    }
+
+    /// Noise-free nearest hit (range, label) of every ray of the first LiDAR's scan at `t`,
+    /// row-major, all rays at `t`: what the surfaces alone return, before dust, dropouts, range
+    /// noise and the range limits.
     pub fn lidar_exact(&self, t: f64) -> Vec<Option<(f64, Hit)>> {
-        let w = self.scenario.state_at(t);
-        let poses = self.lhd.poses(&w.machine);
-        self.lidar
-            .cast_scan(&(poses.base * self.lidar.mount()), &self.lidar_targets(&w))
+        let w = self.world_at(t);
+        self.lidars[0].cast_scan(&self.sensor_in_world(0, &w), &self.lidar_targets(&w))
     }
 
-    /// The moving and static meshes the rays are cast against, nearest first, in the state `w`
-    /// (the chassis, rigid with the sensor, is cast once at start-up and is not among them).
-    pub fn lidar_targets(&self, w: &WorldState) -> [Target<'_>; 5] {
+    /// The first LiDAR's targets in the state `w` (see [`sensor_targets`](Self::sensor_targets)).
+    pub fn lidar_targets(&self, w: &WorldState) -> Vec<Target<'_>> {
+        self.sensor_targets(0, w)
+    }
+
+    /// The moving and static meshes LiDAR `i`'s rays are cast against, nearest first, in the
+    /// state `w` (the frames rigid with the sensor are cast once at start-up and are not among
+    /// them).
+    pub fn sensor_targets(&self, i: usize, w: &WorldState) -> Vec<Target<'_>> {
         let poses = self.lhd.poses(&w.machine);
         let id = Isometry3::identity();
-        [
+        let mut targets = vec![
             Target {
                 mesh: &self.lhd.bucket,
                 pose: poses.bucket,
@@ -194,7 +338,7 @@ impl Simulation {
             },
             Target {
                 mesh: &self.truck.mesh,
-                pose: truck_pose(&w.truck),
+                pose: truck_pose_3d(&w.truck, &w.truck_attitude),
                 hit: Hit::Truck,
             },
             Target {
@@ -207,7 +351,27 @@ impl Simulation {
                 pose: id,
                 hit: Hit::Pile,
             },
-        ]
+        ];
+        if let Some(p) = &self.scene.pillars {
+            targets.push(Target {
+                mesh: p,
+                pose: id,
+                hit: Hit::Tunnel,
+            });
+        }
+        for f in &self.moving_frames[i] {
+            let (mesh, pose) = match f {
+                MachineFrame::Front => (&self.lhd.front_frame, poses.base),
+                MachineFrame::Rear => (&self.lhd.rear_frame, poses.rear),
+                MachineFrame::Chassis => (&self.lhd.chassis, poses.base),
+            };
+            targets.push(Target {
+                mesh,
+                pose,
+                hit: Hit::Chassis,
+            });
+        }
+        targets
     }
 
     /// Index of the inclinometer sample current at `t` (the latest at or before `t`).
@@ -239,7 +403,12 @@ impl Simulation {
 
     /// LiDAR scan period, whole microseconds.
     pub fn lidar_period_us(&self) -> i64 {
-        ((1e6 / self.config.lidar.rate_hz).round() as i64).max(1)
+        self.sensor_period_us(0)
+    }
+
+    /// LiDAR `i`'s scan period, whole microseconds.
+    pub fn sensor_period_us(&self, i: usize) -> i64 {
+        ((1e6 / self.lidars[i].config().rate_hz).round() as i64).max(1)
     }
 
     /// The latest inclinometer sample at `t`.
@@ -247,12 +416,63 @@ impl Simulation {
         self.inclination_sample(self.inclination_index(t))
     }
 
+    /// What the truck pose's publisher says at scenario time `t`: the true pose `delay_s` earlier
+    /// with its bias and white noise (drawn from `(seed, t to the microsecond)`), stamped as
+    /// configured. Without `[truck_pose_source]`: the true pose at `t`, stamped `t`.
+    pub fn truck_pose_estimate(&self, t: f64) -> TruckPoseEstimate {
+        let Some(src) = &self.config.truck_pose_source else {
+            let w = self.world_at(t);
+            let t_wt = truck_pose_3d(&w.truck, &w.truck_attitude);
+            return TruckPoseEstimate {
+                in_world: t_wt,
+                in_base: w.machine.base_pose().inverse() * t_wt,
+                stamp: t,
+                describes: t,
+            };
+        };
+        let at = t - src.delay_s;
+        let w = self.world_at(at);
+        let key = (t * 1e6).round() as i64;
+        let g = |k: u64| {
+            let h1 = hash(&[self.seed, 0x7a, key as u64, k, 1]);
+            let h2 = hash(&[self.seed, 0x7a, key as u64, k, 2]);
+            let u1 = ((h1 >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
+            let u2 = (h2 >> 11) as f64 / (1u64 << 53) as f64;
+            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        };
+        let b = src.position_bias;
+        let err = Isometry3::from_parts(
+            nalgebra::Translation3::new(
+                b[0] + src.position_noise * g(0),
+                b[1] + src.position_noise * g(1),
+                b[2] + src.position_noise * g(2),
+            ),
+            UnitQuaternion::from_axis_angle(
+                &nalgebra::Vector3::z_axis(),
+                src.yaw_bias + src.yaw_noise * g(3),
+            ),
+        );
+        let t_wt = truck_pose_3d(&w.truck, &w.truck_attitude) * err;
+        TruckPoseEstimate {
+            in_world: t_wt,
+            in_base: w.machine.base_pose().inverse() * t_wt,
+            stamp: match src.stamp {
+                crate::config::PoseStamp::Measured => at,
+                crate::config::PoseStamp::Published => t,
+            },
+            describes: at,
+        }
+    }
+
     /// Ground truth at `t`.
     pub fn truth(&self, t: f64) -> Truth {
-        let w = self.scenario.state_at(t);
+        let w = self.world_at(t);
         let m = w.machine;
         let poses = self.lhd.poses(&m);
         let tip_base = self.lhd.tooth_tip_in_base(m.q1, m.q2);
+        let truck_pose = truck_pose_3d(&w.truck, &w.truck_attitude);
+        let classes =
+            truth::class_clearances(&self.lhd, &poses, &self.scene, &self.truck, &truck_pose);
         Truth {
             t,
             machine: m,
@@ -261,14 +481,63 @@ impl Simulation {
             tooth_tip_world: poses.base * tip_base,
             bucket_in_base: self.lhd.bucket_in_base(m.q1, m.q2),
             tunnel: truth::tunnel_clearance(&self.lhd, &poses.bucket, &self.scene),
-            truck_clearance: truth::truck_clearance(
-                &self.lhd,
-                &poses.bucket,
-                &self.truck,
-                &truck_pose(&w.truck),
-            ),
+            truck_clearance: classes.truck.clone(),
+            classes,
         }
     }
+}
+
+/// Every check a run's inputs get before its world is built (configuration ranges, the
+/// scenario's values and joint limits, a truck above the floor), without building any mesh but
+/// the truck's boxes: for loaders that want to report a bad file before running anything.
+pub fn check_run(config: &SimConfig, file: &crate::ScenarioFile) -> Result<(), SimError> {
+    config.validate()?;
+    let scenario = Scenario::new(file.clone(), config.scene.truck_pose)?;
+    scenario.check_joint_limits(&config.lhd)?;
+    let truck = TruckModel::new(&config.truck, 0)?;
+    check_truck_on_the_floor(&scenario, &truck)
+}
+
+/// A truck standing below the floor (its height, or its lowest part after the variation): an
+/// error naming the keyframe's `truck_z`, or the variation's `raise`.
+fn check_truck_on_the_floor(scenario: &Scenario, truck: &TruckModel) -> Result<(), SimError> {
+    let lowest = truck
+        .boxes
+        .iter()
+        .map(|(_, b)| b.min[2])
+        .fold(f64::INFINITY, f64::min);
+    const TOL: f64 = 0.05;
+    if lowest < -TOL {
+        return Err(SimError::ConfigValue {
+            key: KeyPath::dotted("truck.variation.raise"),
+            message: format!(
+                "puts the truck's lowest part {:.3} m under the floor",
+                -lowest
+            ),
+        });
+    }
+    for (i, (t, w)) in scenario.keyframe_states().enumerate() {
+        let z = w.truck_attitude.z;
+        if z < -TOL || lowest + z < -TOL {
+            return Err(SimError::ScenarioValue {
+                scenario: scenario.name().to_string(),
+                key: KeyPath::default().key("keyframes").index(i).key("truck_z"),
+                message: if z < -TOL {
+                    format!(
+                        "truck_z = {z} at t = {t} puts the truck's wheels (its frame's origin, on \
+                         the ground) {:.3} m under the floor",
+                        -z
+                    )
+                } else {
+                    format!(
+                        "truck_z = {z} at t = {t} puts the truck's lowest part {:.3} m under the floor",
+                        -(lowest + z)
+                    )
+                },
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Maps a clock in microseconds (e.g. since the Unix epoch) to scenario time.
