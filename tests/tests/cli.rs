@@ -3,9 +3,6 @@
 //! status per kind of error (2 for usage and configuration errors: a bad flag, key or LCM URL,
 //! an input that does not exist; 1 for failures while working); colour only on a terminal;
 //! an error said once, on one line.
-//!
-//! The detectors, `angle-publisher` and `lhd-eval` join the lists below as they adopt the
-//! shared pieces (`lhd_app::exit`, `lhd_app::help`, `lhd_app::log_input`).
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -113,6 +110,26 @@ fn help_examples_of_lcm_example_run() {
     examples_of("lcm-example");
 }
 
+#[test]
+fn help_examples_of_angle_publisher_run() {
+    examples_of("angle-publisher");
+}
+
+#[test]
+fn help_examples_of_tunnel_detector_run() {
+    examples_of("tunnel-detector");
+}
+
+#[test]
+fn help_examples_of_truck_detector_run() {
+    examples_of("truck-detector");
+}
+
+#[test]
+fn help_examples_of_lhd_eval_run() {
+    examples_of("lhd-eval");
+}
+
 /// One usage error per row: the program, its arguments; every one must exit 2 with a one-line
 /// error that names the culprit.
 #[test]
@@ -201,6 +218,34 @@ fn usage_and_configuration_errors_exit_2_with_one_line() {
             vec!["--scenario", "/nonexistent/s.toml"],
             "/nonexistent/s.toml",
         ),
+        (
+            "tunnel-detector",
+            vec!["--log", "/nonexistent/run.lcmlog"],
+            "/nonexistent/run.lcmlog",
+        ),
+        (
+            "truck-detector",
+            vec!["--log", "/nonexistent/run.lcmlog"],
+            "/nonexistent/run.lcmlog",
+        ),
+        (
+            "lhd-eval",
+            vec!["delays", "/nonexistent/run.lcmlog"],
+            "/nonexistent/run.lcmlog",
+        ),
+        // Keys the configuration does not have, values out of range.
+        (
+            "tunnel-detector",
+            vec!["--set", "tunnel.thresholds.colision=0.1"],
+            "colision",
+        ),
+        (
+            "truck-detector",
+            vec!["--set", "truck.thresholds.colision=0.1"],
+            "colision",
+        ),
+        ("lhd-eval", vec!["--set", "run.seedd=1"], "seedd"),
+        ("angle-publisher", vec!["--rate", "0"], "--rate"),
         // Bad flags (clap).
         ("lhd-logger", vec!["--no-such-flag"], "--no-such-flag"),
         ("lcm-example", vec!["publish", "--rate", "0"], "--rate"),

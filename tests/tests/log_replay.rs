@@ -558,15 +558,20 @@ fn space_pauses_and_resumes_on_a_terminal() {
 
 /// The commands of `lhd-replay` that read a log, each with `LOG` standing for the log and `DIR`
 /// for a fresh folder.
-const LOG_READERS: &[&[&str]] = &[
-    &["info", "LOG"],
-    &["info", "--json", "LOG"],
-    &["play", "--fast", "LOG"],
-    &["export", "LOG", "--out", "DIR/export"],
-    &["repair", "LOG", "DIR/clean.lcmlog"],
+/// Every program and command that reads a log: (program, arguments).
+const LOG_READERS: &[(&str, &[&str])] = &[
+    ("lhd-replay", &["info", "LOG"]),
+    ("lhd-replay", &["info", "--json", "LOG"]),
+    ("lhd-replay", &["play", "--fast", "LOG"]),
+    ("lhd-replay", &["export", "LOG", "--out", "DIR/export"]),
+    ("lhd-replay", &["export", "LOG", "--mcap", "DIR/run.mcap"]),
+    ("lhd-replay", &["repair", "LOG", "DIR/clean.lcmlog"]),
+    ("tunnel-detector", &["--log", "LOG", "--json"]),
+    ("truck-detector", &["--log", "LOG"]),
 ];
 
-fn run_reader(cmd: &[&str], url: &str, log: &Path, dir: &Path) -> Output {
+fn run_reader(reader: &(&str, &[&str]), url: &str, log: &Path, dir: &Path) -> Output {
+    let (program, cmd) = *reader;
     let args: Vec<String> = cmd
         .iter()
         .map(|a| {
@@ -574,9 +579,9 @@ fn run_reader(cmd: &[&str], url: &str, log: &Path, dir: &Path) -> Output {
                 .replace("DIR", dir.to_str().unwrap())
         })
         .collect();
-    let mut c = Command::new(lhd_system_tests::bin("lhd-replay"));
+    let mut c = Command::new(lhd_system_tests::bin(program));
     c.args(&args).env("LCM_DEFAULT_URL", url);
-    Proc::spawn(&mut c, "lhd-replay").wait(Duration::from_secs(30))
+    Proc::spawn(&mut c, program).wait(Duration::from_secs(30))
 }
 
 /// Every command that reads a log reports the damage with the same lines, and a log without one
@@ -637,7 +642,7 @@ fn damaged_and_empty_logs_are_reported_the_same_way_by_every_command() {
             let out = run_reader(cmd, &url, log, work.path());
             let err = stderr(&out);
             assert_eq!(out.status.code(), Some(1), "{cmd:?} on {why}: {err}");
-            let want = format!("lhd-replay: error: {}: no valid event", log.display());
+            let want = format!("{}: error: {}: no valid event", cmd.0, log.display());
             assert!(err.contains(&want), "{cmd:?} on {why}: {err}");
             assert!(
                 !work.path().join("clean.lcmlog").exists(),

@@ -22,7 +22,7 @@ mod sim_setup;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::Parser;
 use lhd_app::cli::CommonArgs;
 use lhd_app::heartbeat::{Health, Heartbeat};
@@ -34,10 +34,21 @@ use crate::sim_setup::{LogOut, SimArgs, next_slot, sleep_until};
 
 const PROGRAM: &str = "angle-publisher";
 
+const EXAMPLES: &str = "\
+Examples:
+  angle-publisher                                                  # 50 Hz angles, poses and truth, until Ctrl-C
+  angle-publisher --scenario config/scenarios/truck_loading.toml --duration 3
+  angle-publisher --once --out angles.lcmlog --overwrite           # the whole scenario into a log, faster than real time
+  angle-publisher --duration 2 --rate 100 --no-truth
+  angle-publisher --duration 2 --set inclinometers.boom.noise_std=0.002   # a noisier boom sensor (rad)
+
+Exit status: 0 done, 1 failure while working, 2 usage or configuration error.";
+
 #[derive(Debug, Parser)]
 #[command(
     version,
-    about = "Publish the simulated inclinometers, the truck pose and the ground truth"
+    about = "Publish the simulated inclinometers, the truck pose and the ground truth",
+    after_help = EXAMPLES
 )]
 struct Cli {
     /// Inclinometer rate, Hz. Default: `inclinometers.rate_hz`.
@@ -55,13 +66,7 @@ struct Cli {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     lhd_app::init_tracing(cli.common.verbose);
-    match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("{PROGRAM}: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    lhd_app::exit::report(PROGRAM, run(cli).map(|()| lhd_app::exit::Exit::Ok))
 }
 
 use lhd_sim_wire::messages::{inclination as inclination_msg, lhd_pose as lhd_pose_msg};
@@ -141,7 +146,7 @@ fn run(cli: Cli) -> Result<()> {
     if let Some(r) = cli.rate
         && !(r > 0.0 && r <= 10_000.0)
     {
-        bail!("--rate must be in (0, 10000] Hz");
+        return Err(lhd_app::exit::usage("--rate must be in (0, 10000] Hz"));
     }
     let extra: Vec<String> = cli
         .rate

@@ -6,8 +6,8 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use anyhow::{Context, Result, bail};
-use lcm_log::{LogItem, LogReader};
+use anyhow::{Result, bail};
+use lhd_app::log_input::LogInput;
 use serde::Serialize;
 
 /// The delays of one channel, microseconds.
@@ -29,14 +29,10 @@ fn pct(v: &[i64], p: f64) -> i64 {
 
 /// Reads the log and gives the delays per channel of our types.
 pub fn delays(file: &Path) -> Result<Vec<ChannelDelays>> {
-    let mut reader =
-        LogReader::open(file).with_context(|| format!("cannot open the log {}", file.display()))?;
+    // Its errors name the file; damaged regions are reported as they are skipped.
+    let mut log = LogInput::open(file)?;
     let mut per: BTreeMap<String, Vec<i64>> = BTreeMap::new();
-    while let Some(item) = reader
-        .next_item()
-        .with_context(|| format!("reading {}", file.display()))?
-    {
-        let LogItem::Event(ev) = item else { continue };
+    while let Some(ev) = log.next_event()? {
         let Some(fp) = ev.data.get(..8) else { continue };
         let fp = u64::from_be_bytes(fp.try_into().expect("8 bytes"));
         if lhd_msgs::type_name_for_fingerprint(fp).is_none() {
@@ -50,6 +46,7 @@ pub fn delays(file: &Path) -> Result<Vec<ChannelDelays>> {
             .or_default()
             .push(ev.timestamp_us.saturating_sub(utime));
     }
+    log.finish()?;
     if per.is_empty() {
         bail!("{} holds no message of our types", file.display());
     }

@@ -3,7 +3,7 @@
 
 use anyhow::{Context, Result, bail};
 use lcm_codec::Message;
-use lcm_log::{LogItem, LogReader};
+use lhd_app::log_input::LogInput;
 use lhd_detection::State;
 use lhd_msgs::channels::{SIM_TRUTH, TRUCK_COLLISION, TUNNEL_COLLISION};
 use lhd_msgs::{CollisionStatus, SimTruth};
@@ -43,17 +43,13 @@ pub fn cmd_log(
     file: &Path,
     json: bool,
     out: Option<&Path>,
-) -> Result<std::process::ExitCode> {
-    let mut reader =
-        LogReader::open(file).with_context(|| format!("cannot open log {}", file.display()))?;
+) -> Result<lhd_app::exit::Exit> {
+    // Its errors name the file; damaged regions are reported as they are skipped.
+    let mut log = LogInput::open(file)?;
     let mut truth: Vec<(i64, f64, f64)> = Vec::new();
     let mut statuses: Vec<(Detector, CollisionStatus)> = Vec::new();
     let mut undecodable = 0usize;
-    while let Some(item) = reader
-        .next_item()
-        .with_context(|| format!("reading {}", file.display()))?
-    {
-        let LogItem::Event(ev) = item else { continue };
+    while let Some(ev) = log.next_event()? {
         match ev.channel.as_str() {
             c if c == SIM_TRUTH => match SimTruth::decode(&ev.data) {
                 Ok(m) => truth.push((m.utime, m.tunnel_distance, m.truck_distance)),
@@ -127,8 +123,8 @@ pub fn cmd_log(
     let rep = LogReport {
         tool: "lhd-eval log",
         file: file.display().to_string(),
-        events: reader.events_read(),
-        skipped_bytes: reader.skipped_bytes(),
+        events: log.stats().events,
+        skipped_bytes: log.stats().skipped_bytes,
         truth_samples: truth.len(),
         undecodable,
         unmatched,
@@ -173,5 +169,5 @@ pub fn cmd_log(
             println!("no {TUNNEL_COLLISION} or {TRUCK_COLLISION} statuses matched the truth");
         }
     }
-    Ok(std::process::ExitCode::SUCCESS)
+    Ok(lhd_app::exit::Exit::Ok)
 }

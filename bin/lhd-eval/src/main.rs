@@ -32,13 +32,31 @@ use rayon::prelude::*;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use lhd_app::exit::Exit;
+
 use crate::config::{Detector, EvalConfig, Overrides, Sources, Target, split_target};
 use crate::engine::{RunOut, Variant, Work};
 use crate::suite::RunSpec;
 
+const EXAMPLES: &str = "\
+Examples:
+  lhd-eval tooth-tip config/scenarios/wall_left.toml     # the kinematics' tooth-tip error under each inclinometer profile
+  lhd-eval --set run.seed=7 tooth-tip --json --out tooth.json config/scenarios/truck_loading.toml
+  lhd-eval explain --t 2.0 config/scenarios/wall_left.toml   # one instant: the truth and each variant's closest pair
+  lhd-eval delays run.lcmlog                             # how late each channel's messages arrived in a recorded log
+(The whole suite, `lhd-eval --fail-on-miss` with the release build, is in the README.)
+
+Exit status: 0 done, 1 failure while working (or a missed alarm with --fail-on-miss), 2 usage or configuration error.";
+
 /// Measure the collision detectors against the simulator's ground truth.
 #[derive(Debug, Parser)]
-#[command(version, about, long_about = None, args_conflicts_with_subcommands = true)]
+#[command(
+    version,
+    about,
+    long_about = None,
+    subcommand_negates_reqs = true,
+    after_help = EXAMPLES
+)]
 struct Cli {
     #[command(flatten)]
     common: lhd_app::cli::CommonArgs,
@@ -181,13 +199,7 @@ struct LogArgs {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     lhd_app::init_tracing(cli.common.verbose);
-    match real_main(cli) {
-        Ok(code) => code,
-        Err(e) => {
-            eprintln!("lhd-eval: error: {e:#}");
-            ExitCode::from(2)
-        }
-    }
+    lhd_app::exit::report("lhd-eval", real_main(cli))
 }
 
 /// Everything loaded once.
@@ -196,7 +208,7 @@ struct Ctx {
     src: Sources,
 }
 
-fn real_main(cli: Cli) -> Result<ExitCode> {
+fn real_main(cli: Cli) -> Result<Exit> {
     let (cfg, path): (EvalConfig, PathBuf) = cli.common.load_config("eval.toml")?;
     cfg.validate()?;
     let src = Sources::load(&path, &cfg.files)?;
@@ -222,7 +234,7 @@ fn real_main(cli: Cli) -> Result<ExitCode> {
                 None => specs.first().context("no run in the file")?,
             };
             engine::explain(spec, &ctx.src, &build_variants(&ctx)?, &ctx.cfg, a.t)?;
-            Ok(ExitCode::SUCCESS)
+            Ok(Exit::Ok)
         }
         Some(Command::Crosscheck(a)) => cmd_crosscheck(&ctx, &a),
         Some(Command::Delays(a)) => {
@@ -230,7 +242,7 @@ fn real_main(cli: Cli) -> Result<ExitCode> {
             emit(&a.out, &serde_json::to_value(&rows)?, || {
                 delays::print(&rows)
             })?;
-            Ok(ExitCode::SUCCESS)
+            Ok(Exit::Ok)
         }
         Some(Command::Log(a)) => {
             logeval::cmd_log(&ctx.cfg, &a.file, a.out.json, a.out.out.as_deref())
@@ -331,7 +343,7 @@ fn execute(
     out.into_iter().collect()
 }
 
-fn cmd_run(ctx: &Ctx, a: &RunArgs) -> Result<ExitCode> {
+fn cmd_run(ctx: &Ctx, a: &RunArgs) -> Result<Exit> {
     let specs = load_specs(ctx, &a.scenarios, a.out.mc_runs)?;
     let variants = build_variants(ctx)?;
     let jobs: Vec<(RunSpec, Vec<String>)> = specs
@@ -363,9 +375,9 @@ fn cmd_run(ctx: &Ctx, a: &RunArgs) -> Result<ExitCode> {
         }
     }
     Ok(if a.out.fail_on_miss && rep.default_missed() > 0 {
-        ExitCode::from(1)
+        Exit::Failure
     } else {
-        ExitCode::SUCCESS
+        Exit::Ok
     })
 }
 
@@ -401,7 +413,7 @@ fn resolve_param(p: &str) -> String {
     .to_string()
 }
 
-fn cmd_sweep(ctx: &Ctx, a: &SweepArgs) -> Result<ExitCode> {
+fn cmd_sweep(ctx: &Ctx, a: &SweepArgs) -> Result<Exit> {
     let param = resolve_param(&a.param);
     let (target, _) = split_target(&format!("{param}=0")).context("--param")?;
     let specs = load_specs(ctx, &a.scenarios, a.out.mc_runs)?;
@@ -477,7 +489,7 @@ fn cmd_sweep(ctx: &Ctx, a: &SweepArgs) -> Result<ExitCode> {
         plot::sweep(&p, &sweep, &ctx.cfg.plots, font)?;
         eprintln!("wrote {}", p.display());
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(Exit::Ok)
 }
 
 fn work_all() -> Work {
@@ -488,7 +500,7 @@ fn work_all() -> Work {
     }
 }
 
-fn cmd_tooth(ctx: &Ctx, a: &ToothArgs) -> Result<ExitCode> {
+fn cmd_tooth(ctx: &Ctx, a: &ToothArgs) -> Result<Exit> {
     let mut specs = load_specs(ctx, &a.scenarios, Some(0))?;
     if a.scenarios.is_empty() {
         specs.retain(|s| s.group == "scenario");
@@ -541,10 +553,10 @@ fn cmd_tooth(ctx: &Ctx, a: &ToothArgs) -> Result<ExitCode> {
     let out = serde_json::json!({ "tool": "lhd-eval tooth-tip", "profiles": rows,
         "paper": { "mean_cm": 1.41, "min_cm": 0.0, "max_cm": 2.52 } });
     emit(&a.out, &out, || report::print_tooth(&rows))?;
-    Ok(ExitCode::SUCCESS)
+    Ok(Exit::Ok)
 }
 
-fn cmd_crosscheck(ctx: &Ctx, a: &CrosscheckArgs) -> Result<ExitCode> {
+fn cmd_crosscheck(ctx: &Ctx, a: &CrosscheckArgs) -> Result<Exit> {
     let files: Vec<PathBuf> = if a.scenarios.is_empty() {
         #[derive(serde::Deserialize)]
         struct SuiteFile {
@@ -587,9 +599,5 @@ fn cmd_crosscheck(ctx: &Ctx, a: &CrosscheckArgs) -> Result<ExitCode> {
     let passed = checks
         .iter()
         .all(|c| c.detectors.iter().all(|d| d.passed()));
-    Ok(if passed {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(1)
-    })
+    Ok(if passed { Exit::Ok } else { Exit::Failure })
 }

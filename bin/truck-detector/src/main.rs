@@ -19,7 +19,7 @@ use std::process::ExitCode;
 use std::rc::Rc;
 use std::time::Duration;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::Parser;
 use lhd_app::cli::CommonArgs;
 use lhd_app::detectors::{DetectorConfig, TruckDriver, TruckFile, TruckJudged, load_detector};
@@ -54,8 +54,18 @@ detector's file (e.g. `--set truck.thresholds.collision=0.2`, `--set timing.stal
 `--set machine.section.key=value` one of the machine description (e.g. `--set
 machine.truck.model=naive`). Ctrl-C or SIGTERM stops it cleanly.";
 
+const EXAMPLES: &str = "\
+Examples:
+  truck-detector                                         # judge LHD_ANGLES, TRUCK_POSE, LHD_POSE from the bus, until Ctrl-C
+  truck-detector --log run.lcmlog                        # every sample of a recorded log, one JSON line per status
+  truck-detector --log run.lcmlog --set truck.thresholds.collision=0.2 --set timing.stale_periods=4
+  truck-detector --log run.lcmlog --set machine.truck.model=naive
+  truck-detector --log damaged.lcmlog                    # damaged regions are reported and skipped
+
+Exit status: 0 done, 1 failure while working, 2 usage or configuration error.";
+
 #[derive(Debug, Parser)]
-#[command(version, about = ABOUT, long_about = LONG_ABOUT)]
+#[command(version, about = ABOUT, long_about = LONG_ABOUT, after_help = EXAMPLES)]
 struct Cli {
     /// Machine description (working device and truck, TOML). Default: `machine_config` of the
     /// configuration, next to the configuration file.
@@ -76,13 +86,7 @@ struct Cli {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     lhd_app::init_tracing(cli.common.verbose);
-    match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("{PROGRAM}: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    lhd_app::exit::report(PROGRAM, run(cli).map(|()| lhd_app::exit::Exit::Ok))
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -230,11 +234,10 @@ fn live(
 }
 
 fn offline(mut driver: TruckDriver, log: &Path) -> Result<()> {
-    // The reader's error names the file.
-    let mut reader = lcm_log::LogReader::open(log)?;
+    // Its errors name the file; damaged regions are reported as they are skipped.
+    let mut input = lhd_app::log_input::LogInput::open(log)?;
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
-    let mut events = 0u64;
     let write =
         |j: &TruckJudged, out: &mut std::io::BufWriter<std::io::StdoutLock<'_>>| -> Result<bool> {
             if let Err(err) = writeln!(out, "{}", verdict_json(j)) {
@@ -245,18 +248,7 @@ fn offline(mut driver: TruckDriver, log: &Path) -> Result<()> {
             }
             Ok(true)
         };
-    while let Some(item) = reader
-        .next_item()
-        .with_context(|| format!("reading {}", log.display()))?
-    {
-        let e = match item {
-            lcm_log::LogItem::Event(e) => e,
-            lcm_log::LogItem::Skipped(s) => {
-                tracing::warn!("{}: {s}", log.display());
-                continue;
-            }
-        };
-        events += 1;
+    while let Some(e) = input.next_event()? {
         while let Some(d) = driver.next_deadline()
             && d <= e.timestamp_us
         {
@@ -281,16 +273,16 @@ fn offline(mut driver: TruckDriver, log: &Path) -> Result<()> {
     }
     out.flush().context("cannot write to stdout")?;
     let c = driver.session().counters();
+    let read = input.stats();
     eprintln!(
-        "{PROGRAM}: {events} events, {} statuses ({} FAULT), {} bytes skipped in {}; inputs {}",
+        "{PROGRAM}: {} events, {} statuses ({} FAULT), {} bytes skipped in {}; inputs {}",
+        read.events,
         c.verdicts,
         c.faults,
-        reader.skipped_bytes(),
+        read.skipped_bytes,
         log.display(),
         c.summary()
     );
-    if events == 0 {
-        bail!("{} holds no readable event", log.display());
-    }
+    input.finish()?;
     Ok(())
 }

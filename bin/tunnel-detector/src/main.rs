@@ -25,7 +25,7 @@ use std::process::ExitCode;
 use std::rc::Rc;
 use std::time::Duration;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::Parser;
 use lcm::Lcm;
 use lhd_app::detectors::{DetectorConfig, TunnelDriver, TunnelFile, TunnelJudged, load_detector};
@@ -35,8 +35,22 @@ use lhd_detection::State;
 /// Name of the program (heartbeat channel, config file).
 const PROGRAM: &str = "tunnel-detector";
 
+const EXAMPLES: &str = "\
+Examples:
+  tunnel-detector                                        # judge LIDAR_POINTS (and LHD_ANGLES) from the bus, until Ctrl-C
+  tunnel-detector --log run.lcmlog --json                # every frame of a recorded log, one JSON line per status
+  tunnel-detector --log run.lcmlog --set tunnel.mode=paper --set tunnel.thresholds.collision=0.12
+  tunnel-detector --log run.lcmlog --dump frames         # each frame's labelled voxels as PLY files
+  tunnel-detector --log damaged.lcmlog                   # damaged regions are reported and skipped
+
+Exit status: 0 done, 1 failure while working, 2 usage or configuration error.";
+
 #[derive(Debug, Parser)]
-#[command(version, about = "Bucket-vs-tunnel collision detector on LiDAR frames")]
+#[command(
+    version,
+    about = "Bucket-vs-tunnel collision detector on LiDAR frames",
+    after_help = EXAMPLES
+)]
 struct Cli {
     #[command(flatten)]
     common: lhd_app::cli::CommonArgs,
@@ -54,13 +68,7 @@ struct Cli {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     lhd_app::init_tracing(cli.common.verbose);
-    match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("{PROGRAM}: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    lhd_app::exit::report(PROGRAM, run(cli).map(|()| lhd_app::exit::Exit::Ok))
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -85,12 +93,7 @@ fn run(cli: Cli) -> Result<()> {
         cfg.machine_path.display()
     );
     if let Some(dir) = &cli.dump {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("cannot create dump folder {}", dir.display()))?;
-        let probe = dir.join(".tunnel-detector-write-test");
-        std::fs::write(&probe, b"")
-            .with_context(|| format!("dump folder {} is not writable", dir.display()))?;
-        let _ = std::fs::remove_file(probe);
+        lhd_app::output::writable_dir(dir)?;
     }
     let driver = TunnelDriver::new(&cfg.file, &cfg.machine)?;
     let mut out = Output {
@@ -135,22 +138,10 @@ impl Output {
 
 /// Offline: every event of a log through the driver, the log's receive times as the clock.
 fn offline(mut driver: TunnelDriver, out: &mut Output, path: &std::path::Path) -> Result<()> {
-    // The reader's error names the file.
-    let mut reader = lcm_log::LogReader::open(path)?;
-    let mut events = 0u64;
+    // Its errors name the file; damaged regions are reported as they are skipped.
+    let mut log = lhd_app::log_input::LogInput::open(path)?;
     let mut last = 0i64;
-    while let Some(item) = reader
-        .next_item()
-        .with_context(|| format!("reading {}", path.display()))?
-    {
-        let ev = match item {
-            lcm_log::LogItem::Event(e) => e,
-            lcm_log::LogItem::Skipped(s) => {
-                tracing::warn!("{}: {s}", path.display());
-                continue;
-            }
-        };
-        events += 1;
+    while let Some(ev) = log.next_event()? {
         // The watchdogs that were due before this event, at their time.
         while let Some(d) = driver.next_deadline()
             && d <= ev.timestamp_us
@@ -168,18 +159,18 @@ fn offline(mut driver: TunnelDriver, out: &mut Output, path: &std::path::Path) -
         out.judged(&j);
     }
     let c = driver.session().counters();
+    let read = log.stats();
     eprintln!(
-        "{PROGRAM}: {events} events, {} statuses ({} frames, {} FAULT), {} bytes skipped in {}; inputs {}",
+        "{PROGRAM}: {} events, {} statuses ({} frames, {} FAULT), {} bytes skipped in {}; inputs {}",
+        read.events,
         c.verdicts,
         out.frames,
         out.faults,
-        reader.skipped_bytes(),
+        read.skipped_bytes,
         path.display(),
         c.summary()
     );
-    if events == 0 {
-        bail!("{} holds no readable event", path.display());
-    }
+    log.finish()?;
     Ok(())
 }
 
