@@ -197,7 +197,9 @@ fn live(
             continue;
         }
         let map = if *is_tunnel { &mut tunnel } else { &mut truck };
-        map.insert(m.source_utime, (m.state, m.clearance));
+        // The first status of an input is its verdict; a later one with the same source stamp
+        // is the watchdog's FAULT once the inputs stopped (after the publishers' end).
+        map.entry(m.source_utime).or_insert((m.state, m.clearance));
     }
     Ok((tunnel, truck))
 }
