@@ -32,7 +32,7 @@ use rayon::prelude::*;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use lhd_app::exit::Exit;
+use lhd_app::exit::{Exit, UsageContext};
 
 use crate::config::{Detector, EvalConfig, Overrides, Sources, Target, split_target};
 use crate::engine::{RunOut, Variant, Work};
@@ -225,7 +225,7 @@ fn real_main(cli: Cli) -> Result<Exit> {
         Some(Command::Sweep(a)) => cmd_sweep(&ctx, &a),
         Some(Command::ToothTip(a)) => cmd_tooth(&ctx, &a),
         Some(Command::Explain(a)) => {
-            let specs = suite::load_any(&a.scenario, ctx.cfg.run.seed)?;
+            let specs = suite::load_any(&a.scenario, ctx.cfg.run.seed).usage()?;
             let spec = match &a.run {
                 Some(n) => specs
                     .iter()
@@ -258,7 +258,7 @@ fn load_specs(ctx: &Ctx, files: &[PathBuf], mc_runs: Option<usize>) -> Result<Ve
     };
     let mut specs = Vec::new();
     for f in &files {
-        specs.extend(suite::load_any(f, ctx.cfg.run.seed)?);
+        specs.extend(suite::load_any(f, ctx.cfg.run.seed).usage()?);
     }
     if let Some(n) = mc_runs {
         let mut seen: std::collections::BTreeMap<String, usize> = Default::default();
@@ -575,7 +575,7 @@ fn cmd_crosscheck(ctx: &Ctx, a: &CrosscheckArgs) -> Result<Exit> {
     };
     let mut checks = Vec::new();
     for f in &files {
-        let specs = suite::load_any(f, ctx.cfg.run.seed)?;
+        let specs = suite::load_any(f, ctx.cfg.run.seed).usage()?;
         if specs.len() != 1 || specs[0].group != "scenario" {
             bail!(
                 "{}: the cross-check takes named scenarios, one run each",
