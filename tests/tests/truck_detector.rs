@@ -284,11 +284,15 @@ fn angles_in_statuses_out_and_stale_input_gives_fault() {
     });
     let (m, at) = got.borrow()[i].clone();
     let waited = at.duration_since(last_sent);
-    assert!(
-        m.fault_reason
-            .starts_with("inclinations stale: 150 ms from the time judged, limit 150 ms"),
-        "{m:?}"
-    );
+    // The age is the watchdog's wake-up time minus the sample's: the limit, plus the host's
+    // scheduling (151 ms seen on a loaded CI host).
+    let age: f64 = m
+        .fault_reason
+        .strip_prefix("inclinations stale: ")
+        .and_then(|r| r.strip_suffix(" ms from the time judged, limit 150 ms"))
+        .and_then(|a| a.parse().ok())
+        .unwrap_or_else(|| panic!("unexpected reason: {m:?}"));
+    assert!((150.0..=200.0).contains(&age), "{m:?}");
     assert!(m.clearance.is_nan() && m.sat_value.is_nan());
     assert!(
         waited >= Duration::from_millis(140),
