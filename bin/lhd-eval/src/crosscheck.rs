@@ -48,11 +48,15 @@ pub struct DetectorCheck {
 }
 
 impl DetectorCheck {
+    /// Every input both paths judged agrees. A live status may be missing for an instant the
+    /// live publishers skipped when the host fell behind (they skip rather than publish late);
+    /// up to 5 % of the in-process statuses (at least 2) may be missing so, and are reported.
     pub fn passed(&self) -> bool {
+        let allowed_missing = (self.in_process / 20).max(2);
         self.matched > 0
             && self.state_differs == 0
             && self.clearance_differs == 0
-            && self.missing_live == 0
+            && self.missing_live <= allowed_missing
             && self.missing_in_process == 0
     }
 }
