@@ -61,6 +61,9 @@ if [ -n "$rmem_note" ] && [ -d /etc/sysctl.d ] && [ -w /etc/sysctl.d ]; then
     echo "setup: kept for every boot in /etc/sysctl.d/60-lhd-guard.conf"
 fi
 
+# A one-off build keeps no incremental caches: they are half of a fresh target/ (about 2 GB of
+# 5 GB measured on a clean clone), and a full disk fails the build. Set CARGO_INCREMENTAL=1 to keep them.
+export CARGO_INCREMENTAL="${CARGO_INCREMENTAL:-0}"
 if [ "${PROFILE:-debug}" = release ]; then
     cargo build --workspace --bins --release
 else

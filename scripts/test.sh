@@ -7,6 +7,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+# Same build settings as setup.sh's, so the tests reuse its build (see setup.sh on incremental).
+export CARGO_INCREMENTAL="${CARGO_INCREMENTAL:-0}"
 bash scripts/setup.sh
 
 # Doc examples first (nextest does not run them), so the run ends with nextest's summary line.
