@@ -256,3 +256,142 @@ fn sweep_reports_each_value() {
     assert_eq!(missed(0), 0, "the continuation catches the whole strike");
     assert!(missed(1) > 0, "without it the strike's start is missed");
 }
+
+/// 4 s of `config/scenarios/realistic/pile_dig.toml`: the level bucket lowered onto the floor
+/// and driven into a cone-shaped ore pile, the walls about 1 m away.
+const DIG: &str = r#"
+name = "short_dig"
+interpolation = "smoothstep"
+[[keyframes]]
+t = 0.0
+x = -18.0
+y = 0.0
+yaw = 3.14159
+q1 = -0.45
+q2 = 0.42
+[[keyframes]]
+t = 4.0
+x = -21.0
+q1 = -0.49
+q2 = 0.47
+[sim]
+"scene.pile.shape" = "cone"
+"scene.pile.height" = 2.4
+"#;
+
+fn class<'a>(det: &'a Value, name: &str) -> &'a Value {
+    det["classes"]
+        .as_array()
+        .expect("classes array")
+        .iter()
+        .find(|c| c["class"] == name)
+        .unwrap_or_else(|| panic!("no class {name} in {det}"))
+}
+
+/// Digging into the pile with the cutting edge on the floor is loading, not a collision: by
+/// default the floor and the pile are working surfaces, reported per class and never scored as
+/// missed alarms; listed as hazards, the same frames are truth alarms.
+#[test]
+fn working_surfaces_are_reported_per_class_not_scored() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("dig.toml"), DIG).unwrap();
+    let rep = eval(dir.path(), &["--json", "dig.toml"]);
+    let tunnel = det(run(&rep, "short_dig"), "default", "tunnel");
+    let pile = class(tunnel, "pile");
+    assert_eq!(pile["hazard"], false, "{pile}");
+    let contacts = n(pile, "contact_frames");
+    assert!(contacts >= 5, "the bucket is in the pile: {pile}");
+    assert_eq!(class(tunnel, "walls")["hazard"], true);
+    assert_eq!(
+        n(tunnel, "truth_alarm_frames"),
+        0,
+        "the walls and roof stay clear: {tunnel}"
+    );
+
+    let all = eval(
+        dir.path(),
+        &[
+            "--set",
+            r#"scoring.hazards=["walls", "roof", "floor", "pile", "truck"]"#,
+            "--json",
+            "dig.toml",
+        ],
+    );
+    let tunnel = det(run(&all, "short_dig"), "default", "tunnel");
+    assert_eq!(class(tunnel, "pile")["hazard"], true);
+    assert!(
+        n(tunnel, "truth_alarm_frames") >= contacts,
+        "every pile contact is a truth alarm now: {tunnel}"
+    );
+}
+
+/// A two-factor sensitivity file: each level of each factor reported, in the file's order; a
+/// LiDAR tipped 0.3 rad down loses the bucket (FAULT) where the level one does not.
+#[test]
+fn sensitivity_reports_each_factor_and_level() {
+    const SWEEPS: &str = r#"
+name = "sens"
+runs = 1
+seed = 5
+duration = 1.0
+[vars]
+x0 = { uniform = [-1.0, 1.0] }
+[[keyframes]]
+t = 0.0
+x = "x0"
+y = 0.0
+q1 = 0.0
+q2 = 0.0
+[[keyframes]]
+t = 1.0
+x = "x0 + 0.5"
+[[sweep]]
+factor = "mount_pitch"
+key = "lidar.rpy"
+levels = [[0.0, 0.0, 0.0], [0.0, 0.3, 0.0]]
+[[sweep]]
+factor = "dust"
+key = "lidar.dust_density"
+levels = [0.0, 0.02]
+"#;
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("sens.toml"), SWEEPS).unwrap();
+    let rep = eval(
+        dir.path(),
+        &["sensitivity", "--json", "--plots", "plots", "sens.toml"],
+    );
+    let factors = rep["factors"].as_array().expect("factors");
+    let names: Vec<&str> = factors
+        .iter()
+        .map(|f| f["factor"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["mount_pitch", "dust"]);
+    let levels = |f: &Value| -> Vec<String> {
+        f["levels"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|l| l["value"].as_str().unwrap().to_string())
+            .collect()
+    };
+    assert_eq!(levels(&factors[1]), ["0.0", "0.02"]);
+    let tunnel_faults = |level: usize| {
+        let d = factors[0]["levels"][level]["detectors"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|d| d["detector"] == "tunnel")
+            .expect("tunnel row")
+            .clone();
+        (n(&d, "faults"), n(&d, "frames"))
+    };
+    let (level, tipped) = (tunnel_faults(0), tunnel_faults(1));
+    assert_eq!(level.0, 0, "the level LiDAR sees the bucket: {level:?}");
+    assert!(
+        tipped.0 * 2 > tipped.1,
+        "tipped down it does not: {tipped:?}"
+    );
+    let png = dir.path().join("plots/sensitivity.png");
+    let bytes = std::fs::read(&png).expect("sensitivity.png written");
+    assert!(bytes.starts_with(b"\x89PNG"), "{} is a PNG", png.display());
+}

@@ -4,6 +4,8 @@ use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+use lhd_sim::scene::Class;
+
 /// `config/eval.toml`.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -14,6 +16,68 @@ pub struct EvalConfig {
     pub variants: Vec<VariantConfig>,
     pub sensor_profiles: std::collections::BTreeMap<String, Vec<String>>,
     pub plots: PlotConfig,
+    #[serde(default)]
+    pub scoring: Scoring,
+}
+
+/// `[scoring]`: which classes of the truth the alarm is for.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Scoring {
+    /// Hazard classes (names of [`Class`]); the others watched are working surfaces.
+    pub hazards: Vec<String>,
+}
+
+impl Default for Scoring {
+    fn default() -> Self {
+        Scoring {
+            hazards: ["walls", "roof", "truck"].map(String::from).to_vec(),
+        }
+    }
+}
+
+/// The classes of the truth each detector watches: the tunnel detector every surface of the
+/// drift, the truck detector the truck. (The machine's own frames are watched by neither.)
+pub const WATCHED: [(Detector, &[Class]); 2] = [
+    (
+        Detector::Tunnel,
+        &[Class::Walls, Class::Roof, Class::Floor, Class::Pile],
+    ),
+    (Detector::Truck, &[Class::Truck]),
+];
+
+impl Scoring {
+    /// The hazard classes, checked: known, watched by a detector, each once.
+    pub fn hazard_classes(&self) -> Result<Vec<Class>> {
+        let mut out = Vec::new();
+        for h in &self.hazards {
+            let Some(c) = Class::ALL.into_iter().find(|c| c.name() == h.as_str()) else {
+                let names: Vec<&str> = Class::ALL.iter().map(|c| c.name()).collect();
+                bail!(
+                    "scoring.hazards: unknown class `{h}` (one of {})",
+                    names.join(", ")
+                );
+            };
+            if !WATCHED.iter().any(|(_, w)| w.contains(&c)) {
+                bail!("scoring.hazards: no detector watches `{h}`");
+            }
+            if out.contains(&c) {
+                bail!("scoring.hazards: `{h}` is listed twice");
+            }
+            out.push(c);
+        }
+        Ok(out)
+    }
+
+    /// What `detector` is scored on: each class it watches, with whether it is a hazard.
+    pub fn classes_of(&self, detector: Detector) -> Vec<(Class, bool)> {
+        let hazards = self.hazard_classes().unwrap_or_default();
+        WATCHED
+            .iter()
+            .filter(|(d, _)| *d == detector)
+            .flat_map(|(_, w)| w.iter().map(|&c| (c, hazards.contains(&c))))
+            .collect()
+    }
 }
 
 #[derive(Debug, Clone, Deserialize, Serialize)]
@@ -80,6 +144,7 @@ impl EvalConfig {
             bail!("run.start_utime must be a clock time in microseconds since the Unix epoch");
         }
         self.transport.validate()?;
+        self.scoring.hazard_classes()?;
         if !(r.error_below.is_finite() && r.error_below > 0.0) {
             bail!("run.error_below must be a positive distance");
         }

@@ -13,6 +13,7 @@ use lhd_app::detectors::{
 use lhd_detection::tunnel::Mode;
 use lhd_detection::{State, Thresholds};
 use lhd_geometry::truck::TruckModelKind;
+use lhd_sim::scene::Class;
 use lhd_sim::{Scenario, SimConfig, Simulation, Timeline};
 use lhd_sim_wire::{Feed, Streams};
 
@@ -91,8 +92,12 @@ impl Variant {
 pub struct FrameRec {
     /// Scenario time of the input judged (of the decision, for a FAULT about no input), s.
     pub t: f64,
-    /// True clearance, m.
+    /// True clearance to the nearest hazard (`[scoring] hazards`) the detector watches, m
+    /// (infinite when it watches none).
     pub truth: f64,
+    /// True clearance to each class the detector watches, m (empty when the truth has no
+    /// classes, as SIM_TRUTH in a log).
+    pub by_class: Vec<(Class, f64)>,
     pub state: State,
     /// Reported clearance (NaN in FAULT), m.
     pub clearance: f64,
@@ -144,6 +149,27 @@ pub struct Work {
     pub tunnel: bool,
     pub truck: bool,
     pub tooth: bool,
+}
+
+/// The truth of one instant for one detector: per class it watches, and over its hazards.
+#[derive(Debug, Clone)]
+struct ClassTruth {
+    hazard: f64,
+    by_class: Vec<(Class, f64)>,
+}
+
+impl ClassTruth {
+    /// `classes` (with whether each is a hazard) at the clearances `clearance` gives.
+    fn of(classes: &[(Class, bool)], clearance: impl Fn(Class) -> f64) -> ClassTruth {
+        let by_class: Vec<(Class, f64)> = classes.iter().map(|&(c, _)| (c, clearance(c))).collect();
+        let hazard = classes
+            .iter()
+            .zip(&by_class)
+            .filter(|((_, h), _)| *h)
+            .map(|(_, (_, d))| *d)
+            .fold(f64::INFINITY, f64::min);
+        ClassTruth { hazard, by_class }
+    }
 }
 
 /// The run's clock: scenario time 0 at `run.start_utime`, played once.
@@ -310,7 +336,9 @@ pub fn run(
 
     let scen_t = |utime: i64| tl.scenario_time(utime);
     let mut series = Vec::new();
-    let mut tunnel_truth: HashMap<i64, f64> = HashMap::new();
+    let tunnel_classes = cfg.scoring.classes_of(Detector::Tunnel);
+    let truck_classes = cfg.scoring.classes_of(Detector::Truck);
+    let mut tunnel_truth: HashMap<i64, ClassTruth> = HashMap::new();
     for (vi, d, out) in &judges.tunnel {
         let mut recs = Vec::with_capacity(out.len());
         for j in out {
@@ -320,12 +348,14 @@ pub fn run(
             } else {
                 v.received
             };
-            let truth = *tunnel_truth
-                .entry(when)
-                .or_insert_with(|| sim.truth(scen_t(when)).tunnel.distance);
+            let truth = tunnel_truth.entry(when).or_insert_with(|| {
+                let classes = sim.truth(scen_t(when)).classes;
+                ClassTruth::of(&tunnel_classes, |c| classes.get(c).distance)
+            });
             recs.push(FrameRec {
                 t: scen_t(when),
-                truth,
+                truth: truth.hazard,
+                by_class: truth.by_class.clone(),
                 state: v.result.state,
                 clearance: v.result.clearance,
                 fault: v.result.fault.as_ref().map(|f| f.to_string()),
@@ -340,7 +370,7 @@ pub fn run(
     }
 
     let mut tooth = Vec::new();
-    let mut truck_truth: HashMap<i64, f64> = HashMap::new();
+    let mut truck_truth: HashMap<i64, ClassTruth> = HashMap::new();
     let truck_clearance = |t: f64| {
         let poses = sim.lhd_poses(t);
         lhd_sim::truth::truck_clearance(
@@ -362,12 +392,14 @@ pub fn run(
             };
             let t = scen_t(when);
             if work.truck {
-                let truth = *truck_truth
-                    .entry(when)
-                    .or_insert_with(|| truck_clearance(t));
+                let truth = truck_truth.entry(when).or_insert_with(|| {
+                    let d = truck_clearance(t);
+                    ClassTruth::of(&truck_classes, |_| d)
+                });
                 recs.push(FrameRec {
                     t,
-                    truth,
+                    truth: truth.hazard,
+                    by_class: truth.by_class.clone(),
                     state: v.state,
                     clearance: v.clearance,
                     fault: v.fault.as_ref().map(|f| f.to_string()),

@@ -105,6 +105,7 @@ pub fn cmd_log(
                 } else {
                     truth[j].2
                 },
+                by_class: Vec::new(),
                 state,
                 clearance: m.clearance,
                 fault: (state == State::Fault).then(|| m.fault_reason.clone()),
@@ -117,7 +118,13 @@ pub fn cmd_log(
         dets.push(LogDet {
             detector: d,
             collision_threshold: thr,
-            stats: score(&file.display().to_string(), &recs, thr, cfg.run.error_below),
+            stats: score(
+                &file.display().to_string(),
+                &recs,
+                thr,
+                cfg.run.error_below,
+                &[],
+            ),
         });
     }
     let rep = LogReport {

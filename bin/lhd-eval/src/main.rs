@@ -5,6 +5,8 @@
 //!   configured variant on the same messages) and reports per scenario and in total; no argument
 //!   runs the shipped suite.
 //! - `lhd-eval sweep --param P --values A,B,C [SCENARIO...]`: one parameter over values.
+//! - `lhd-eval sensitivity [FILE...]`: generator files with `[[sweep]]` tables (by default the
+//!   realistic suite's two), each factor of the world swept alone: a table and a PNG.
 //! - `lhd-eval tooth-tip [--profile NAME...] [SCENARIO...]`: kinematics against the true tooth tip
 //!   under inclinometer profiles (ideal, shipped, realistic).
 //! - `lhd-eval log FILE`: scores the detector statuses recorded in an LCM log against the
@@ -23,6 +25,7 @@ mod logeval;
 mod metrics;
 mod plot;
 mod report;
+mod sensitivity;
 mod suite;
 
 use anyhow::{Context, Result, bail};
@@ -74,6 +77,10 @@ enum Command {
     Run(RunArgs),
     /// Sweep one parameter over values and compare misses, false alarms and errors.
     Sweep(SweepArgs),
+    /// Each factor of the world swept alone (generator files with `[[sweep]]` tables; default:
+    /// the realistic suite's sensitivity files): missed, false alarms and FAULT per level, as a
+    /// table (and `sensitivity.png` with --plots DIR).
+    Sensitivity(RunArgs),
     /// Tooth-tip error of the kinematics under inclinometer profiles.
     ToothTip(ToothArgs),
     /// Score the detector statuses recorded in an LCM log against its SIM_TRUTH.
@@ -223,6 +230,7 @@ fn real_main(cli: Cli) -> Result<Exit> {
         None => cmd_run(&ctx, &cli.run),
         Some(Command::Run(a)) => cmd_run(&ctx, &a),
         Some(Command::Sweep(a)) => cmd_sweep(&ctx, &a),
+        Some(Command::Sensitivity(a)) => cmd_sensitivity(&ctx, &a),
         Some(Command::ToothTip(a)) => cmd_tooth(&ctx, &a),
         Some(Command::Explain(a)) => {
             let specs = suite::load_any(&a.scenario, ctx.cfg.run.seed).usage()?;
@@ -379,6 +387,74 @@ fn cmd_run(ctx: &Ctx, a: &RunArgs) -> Result<Exit> {
     } else {
         Exit::Ok
     })
+}
+
+/// The sensitivity files shipped with the realistic suite (relative to eval.toml's folder).
+const SENSITIVITY_FILES: [&str; 2] = [
+    "scenarios/realistic/sensitivity.toml",
+    "scenarios/realistic/sensitivity_truck.toml",
+];
+
+fn cmd_sensitivity(ctx: &Ctx, a: &RunArgs) -> Result<Exit> {
+    let files: Vec<PathBuf> = if a.scenarios.is_empty() {
+        SENSITIVITY_FILES
+            .iter()
+            .map(|f| ctx.src.dir.join(f))
+            .collect()
+    } else {
+        a.scenarios.clone()
+    };
+    let mut specs = load_specs(ctx, &files, None)?;
+    if let Some(n) = a.out.mc_runs {
+        // The first N draws of every level.
+        let mut seen: std::collections::BTreeMap<(String, String), usize> = Default::default();
+        specs.retain(|s| {
+            s.sweep.as_ref().is_some_and(|w| {
+                let c = seen.entry((s.group.clone(), w.level.clone())).or_default();
+                *c += 1;
+                *c <= n
+            })
+        });
+    }
+    let base = ctx.cfg.variants.first().context("no default variant")?;
+    let o = Overrides::parse(&base.set)?;
+    let v = Variant::build(
+        &base.name,
+        &[Detector::Tunnel, Detector::Truck],
+        &o,
+        &ctx.src,
+    )?;
+    let jobs: Vec<(RunSpec, Vec<String>)> = specs
+        .iter()
+        .filter(|s| s.sweep.is_some())
+        .map(|s| (s.clone(), a.out.sim_set.clone()))
+        .collect();
+    let t0 = std::time::Instant::now();
+    let runs = execute(
+        ctx,
+        &jobs,
+        std::slice::from_ref(&v),
+        work_all(),
+        "sensitivity",
+    )?;
+    let swept: Vec<RunSpec> = jobs.into_iter().map(|j| j.0).collect();
+    let rep = sensitivity::Sensitivity::new(
+        &swept,
+        &runs,
+        &base.name,
+        &ctx.cfg,
+        t0.elapsed().as_secs_f64(),
+    )
+    .usage()?;
+    emit(&a.out, &serde_json::to_value(&rep)?, || rep.print_table())?;
+    if let Some(dir) = &a.out.plots {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let font = plot::load_font(&ctx.cfg.plots.font)?;
+        let p = dir.join("sensitivity.png");
+        plot::sensitivity(&p, &rep, &ctx.cfg.plots, font)?;
+        eprintln!("wrote {}", p.display());
+    }
+    Ok(Exit::Ok)
 }
 
 fn emit(o: &OutArgs, json: &serde_json::Value, table: impl FnOnce()) -> Result<()> {

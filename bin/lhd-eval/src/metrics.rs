@@ -1,6 +1,7 @@
 //! Scores: what each detector said against the truth (definitions in `config/eval.toml`).
 
 use lhd_detection::State;
+use lhd_sim::scene::Class;
 use serde::Serialize;
 
 use crate::engine::{FrameRec, ToothRec};
@@ -87,6 +88,11 @@ pub struct DetectorStats {
     pub missed_examples: Vec<(String, f64, f64, String, f64)>,
     /// Up to 10 false alarms: (run, time s, true clearance m, reported clearance m).
     pub false_alarm_examples: Vec<(String, f64, f64, f64)>,
+    /// False alarms on frames where a working surface (a class not in `[scoring] hazards`, e.g.
+    /// the pile being dug) was within the threshold: what the detector cannot tell from a hazard.
+    pub false_alarms_at_work: usize,
+    /// Per class watched: frames within the threshold of it and what the detector said.
+    pub classes: Vec<ClassStats>,
     /// Every alarm latency, s (for merging).
     #[serde(skip)]
     pub latencies: Vec<f64>,
@@ -95,15 +101,84 @@ pub struct DetectorStats {
     pub errors: Vec<f64>,
 }
 
-/// Scores one series. `run` names the run in the examples.
+/// Frames within the collision threshold of one class, and the detector's verdicts on them.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct ClassStats {
+    /// The class (`walls`, `pile`, ...).
+    pub class: String,
+    /// A hazard (scored) or a working surface (reported only).
+    pub hazard: bool,
+    /// Frames whose true clearance to this class is below the threshold.
+    pub contact_frames: usize,
+    /// ... of which the detector called COLLISION.
+    pub collision: usize,
+    /// ... FAULT.
+    pub fault: usize,
+    /// ... CLEAR or WARNING (for a hazard: missed).
+    pub not_alarmed: usize,
+    /// Smallest true clearance to this class, m.
+    pub min_truth: Option<f64>,
+}
+
+impl ClassStats {
+    fn add(&mut self, o: &ClassStats) {
+        self.contact_frames += o.contact_frames;
+        self.collision += o.collision;
+        self.fault += o.fault;
+        self.not_alarmed += o.not_alarmed;
+        self.min_truth = min_opt(self.min_truth, o.min_truth);
+    }
+}
+
+fn min_opt(a: Option<f64>, b: Option<f64>) -> Option<f64> {
+    match (a, b) {
+        (Some(x), Some(y)) => Some(x.min(y)),
+        (x, None) => x,
+        (None, y) => y,
+    }
+}
+
 /// How far above the threshold a false alarm's true clearance must be to count as far (metres).
 pub const FAR: f64 = 0.1;
 
-pub fn score(run: &str, recs: &[FrameRec], collision: f64, error_below: f64) -> DetectorStats {
+/// Scores one series against its hazard truth (`FrameRec::truth`), and per class
+/// (`FrameRec::by_class`, `hazards` naming the scored ones). `run` names the run in the examples.
+pub fn score(
+    run: &str,
+    recs: &[FrameRec],
+    collision: f64,
+    error_below: f64,
+    hazards: &[Class],
+) -> DetectorStats {
     let mut s = DetectorStats {
         frames: recs.len(),
         ..Default::default()
     };
+    for r in recs {
+        for &(c, d) in &r.by_class {
+            let i = match s.classes.iter().position(|k| k.class == c.name()) {
+                Some(i) => i,
+                None => {
+                    s.classes.push(ClassStats {
+                        class: c.name().to_string(),
+                        hazard: hazards.contains(&c),
+                        ..Default::default()
+                    });
+                    s.classes.len() - 1
+                }
+            };
+            let k = &mut s.classes[i];
+            k.min_truth = min_opt(k.min_truth, Some(d));
+            if d < collision {
+                k.contact_frames += 1;
+                match r.state {
+                    State::Collision => k.collision += 1,
+                    State::Fault => k.fault += 1,
+                    State::Clear | State::Warning => k.not_alarmed += 1,
+                }
+            }
+        }
+    }
     let mut errs = Vec::new();
     let mut clear_truth = 0usize;
     let mut reasons: std::collections::BTreeMap<String, usize> = Default::default();
@@ -162,6 +237,12 @@ pub fn score(run: &str, recs: &[FrameRec], collision: f64, error_below: f64) -> 
             clear_truth += 1;
             if r.state == State::Collision {
                 s.false_alarms += 1;
+                if r.by_class
+                    .iter()
+                    .any(|&(c, d)| d < collision && !hazards.contains(&c))
+                {
+                    s.false_alarms_at_work += 1;
+                }
                 if r.truth >= collision + FAR {
                     s.false_alarms_far += 1;
                 }
@@ -258,6 +339,13 @@ pub fn merge(parts: &[&DetectorStats]) -> DetectorStats {
         s.fault_in_alarm += p.fault_in_alarm;
         s.false_alarms += p.false_alarms;
         s.false_alarms_far += p.false_alarms_far;
+        s.false_alarms_at_work += p.false_alarms_at_work;
+        for k in &p.classes {
+            match s.classes.iter_mut().find(|m| m.class == k.class) {
+                Some(m) => m.add(k),
+                None => s.classes.push(k.clone()),
+            }
+        }
         s.warnings += p.warnings;
         s.faults += p.faults;
         s.alarm_episodes += p.alarm_episodes;
@@ -266,13 +354,8 @@ pub fn merge(parts: &[&DetectorStats]) -> DetectorStats {
             *reasons.entry(k.clone()).or_default() += n;
         }
         lat.extend(p.latencies.iter().copied());
-        let minopt = |a: Option<f64>, b: Option<f64>| match (a, b) {
-            (Some(x), Some(y)) => Some(x.min(y)),
-            (x, None) => x,
-            (None, y) => y,
-        };
-        s.min_truth = minopt(s.min_truth, p.min_truth);
-        s.worst_missed_truth = minopt(s.worst_missed_truth, p.worst_missed_truth);
+        s.min_truth = min_opt(s.min_truth, p.min_truth);
+        s.worst_missed_truth = min_opt(s.worst_missed_truth, p.worst_missed_truth);
         for e in &p.missed_examples {
             if s.missed_examples.len() < 10 {
                 s.missed_examples.push(e.clone());
@@ -312,6 +395,7 @@ mod tests {
         FrameRec {
             t,
             truth,
+            by_class: Vec::new(),
             state,
             clearance,
             fault: (state == State::Fault).then(|| "no frame for 300 ms".to_string()),
@@ -329,7 +413,7 @@ mod tests {
             rec(0.5, 0.20, State::Collision, 0.12), // false alarm
             rec(0.6, 0.10, State::Collision, 0.09), // second episode, latency 0
         ];
-        let s = score("r", &recs, 0.15, 1.0);
+        let s = score("r", &recs, 0.15, 1.0, &[]);
         assert_eq!(s.frames, 7);
         assert_eq!(s.truth_alarm_frames, 4);
         assert_eq!(s.flagged, 2);
@@ -350,6 +434,43 @@ mod tests {
         let m = merge(&[&s, &s]);
         assert_eq!(m.missed, 2);
         assert_eq!(m.latencies.len(), 4);
+    }
+
+    #[test]
+    fn working_surfaces_are_reported_not_scored() {
+        // Walls are a hazard, the pile a working surface; the truth is the walls' clearance.
+        let at = |t: f64, walls: f64, pile: f64, state: State| FrameRec {
+            by_class: vec![(Class::Walls, walls), (Class::Pile, pile)],
+            ..rec(t, walls, state, 0.5)
+        };
+        let recs = vec![
+            at(0.0, 0.40, 0.05, State::Clear), // digging, not alarmed: not a miss
+            at(0.1, 0.40, 0.02, State::Collision), // alarm while digging: a false alarm at work
+            at(0.2, 0.10, 0.30, State::Warning), // a wall missed
+            at(0.3, 0.10, 0.10, State::Collision), // both near: caught
+            at(0.4, 0.50, 0.50, State::Collision), // a plain false alarm
+        ];
+        let s = score("r", &recs, 0.15, 1.0, &[Class::Walls]);
+        assert_eq!(s.truth_alarm_frames, 2);
+        assert_eq!(s.missed, 1);
+        assert_eq!(s.false_alarms, 2);
+        assert_eq!(s.false_alarms_at_work, 1);
+        let walls = &s.classes[0];
+        assert_eq!((walls.class.as_str(), walls.hazard), ("walls", true));
+        assert_eq!(
+            (walls.contact_frames, walls.collision, walls.not_alarmed),
+            (2, 1, 1)
+        );
+        let pile = &s.classes[1];
+        assert_eq!((pile.class.as_str(), pile.hazard), ("pile", false));
+        assert_eq!(
+            (pile.contact_frames, pile.collision, pile.not_alarmed),
+            (3, 2, 1)
+        );
+        assert_eq!(pile.min_truth, Some(0.02));
+        let m = merge(&[&s, &s]);
+        assert_eq!(m.false_alarms_at_work, 2);
+        assert_eq!(m.classes[1].contact_frames, 6);
     }
 
     #[test]

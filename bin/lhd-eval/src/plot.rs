@@ -9,6 +9,7 @@ use std::path::Path;
 use crate::config::{Detector, PlotConfig};
 use crate::engine::{RunOut, Variant};
 use crate::report::Sweep;
+use crate::sensitivity::Sensitivity;
 
 /// Registered font family name.
 const FAMILY: &str = "lhd-sans";
@@ -275,6 +276,120 @@ pub fn sweep(path: &Path, s: &Sweep, cfg: &PlotConfig, _f: Font) -> Result<()> {
         chart
             .configure_series_labels()
             .label_font((FAMILY, 15))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(e)?;
+    }
+    root.present()
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
+/// The sensitivity report: one panel per factor, each level's missed fraction of the
+/// truth-alarm frames, false alarms per clear frame and FAULT per frame, per detector that had
+/// anything to say in the factor.
+pub fn sensitivity(path: &Path, s: &Sensitivity, cfg: &PlotConfig, _f: Font) -> Result<()> {
+    const COLS: usize = 4;
+    let rows = s.factors.len().div_ceil(COLS).max(1);
+    let height = (cfg.height / 2).max(300) * rows as u32 + 60;
+    let root = BitMapBackend::new(path, (cfg.width.max(1600), height)).into_drawing_area();
+    root.fill(&WHITE).map_err(e)?;
+    let title = format!(
+        "sensitivity of the {} configuration, each factor alone",
+        s.variant
+    );
+    let root = root.titled(&title, (FAMILY, 26)).map_err(e)?;
+    let panels = root.split_evenly((rows, COLS));
+    type Getter = fn(&crate::report::DetRow) -> Option<f64>;
+    // Colours: tunnel detector (missed, FA, FAULT), then truck detector.
+    let colours = [
+        [
+            RGBColor(214, 39, 40),
+            RGBColor(31, 119, 180),
+            RGBColor(127, 127, 127),
+        ],
+        [
+            RGBColor(255, 127, 14),
+            RGBColor(44, 160, 44),
+            RGBColor(148, 103, 189),
+        ],
+    ];
+    let metrics: [(&str, Getter); 3] = [
+        ("missed", |r| {
+            (r.stats.truth_alarm_frames > 0)
+                .then(|| r.stats.missed as f64 / r.stats.truth_alarm_frames as f64)
+        }),
+        ("FA/clear", |r| Some(r.stats.false_alarm_rate)),
+        ("FAULT/frame", |r| {
+            Some(r.stats.faults as f64 / r.stats.frames.max(1) as f64)
+        }),
+    ];
+    for (f, area) in s.factors.iter().zip(panels.iter()) {
+        let n = f.levels.len();
+        let labels: Vec<String> = f.levels.iter().map(|l| l.value.clone()).collect();
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("{} ({} runs)", f.factor, f.runs), (FAMILY, 17))
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(40)
+            .build_cartesian_2d(-0.5..(n as f64 - 0.5), 0.0..1.05)
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .x_labels(n + 1)
+            .x_label_formatter(&move |x: &f64| {
+                let i = x.round();
+                if (x - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < labels.len() {
+                    labels[i as usize].clone()
+                } else {
+                    String::new()
+                }
+            })
+            .label_style((FAMILY, 12))
+            .draw()
+            .map_err(e)?;
+        let mut drawn = false;
+        for (k, det) in [Detector::Tunnel, Detector::Truck].into_iter().enumerate() {
+            let Some(rows) = f.rows_of(det) else { continue };
+            for ((name, get), colour) in metrics.iter().zip(&colours[k]) {
+                let pts: Vec<(f64, f64)> = rows
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(i, (_, r))| get(r).map(|v| (i as f64, v)))
+                    .collect();
+                if pts.is_empty() {
+                    continue;
+                }
+                drawn = true;
+                let c = *colour;
+                let width = 2;
+                chart
+                    .draw_series(LineSeries::new(pts.clone(), c.stroke_width(width)))
+                    .map_err(e)?
+                    .label(format!("{} {name}", det.name()))
+                    .legend(move |(x, y)| {
+                        PathElement::new([(x, y), (x + 16, y)], c.stroke_width(width))
+                    });
+                chart
+                    .draw_series(pts.into_iter().map(|p| Circle::new(p, 3, c.filled())))
+                    .map_err(e)?;
+            }
+        }
+        if !drawn {
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    "no alarm, false alarm or FAULT at any level",
+                    (-0.4, 0.55),
+                    (FAMILY, 13),
+                )))
+                .map_err(e)?;
+            continue;
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .label_font((FAMILY, 11))
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .draw()

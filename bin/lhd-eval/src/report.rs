@@ -72,7 +72,9 @@ pub const DEFINITIONS: &str = "truth alarm: true clearance < collision threshold
 missed: truth alarm and CLEAR or WARNING; fault_in_alarm: truth alarm and FAULT; false alarm: true clearance >= threshold \
 and COLLISION; false_alarm_rate = false alarms / frames with true clearance >= threshold; false_alarms_far (FA+10): \
 false alarms with true clearance >= threshold + 0.1 m; clearance_error = detected - true \
-over non-FAULT frames with true clearance < run.error_below; latency: first truth-alarm frame of an episode to the first \
+over non-FAULT frames with true clearance < run.error_below; true clearance: to the nearest class of [scoring] hazards \
+the detector watches (tunnel: walls, roof, floor, pile; truck: truck), the other classes are working surfaces, reported per \
+class (contact: true clearance to the class < threshold) and never scored as missed; latency: first truth-alarm frame of an episode to the first \
 COLLISION in it, scenario seconds";
 
 fn rows_for(r: &RunOut, variants: &[Variant], cfg: &EvalConfig) -> Vec<DetRow> {
@@ -88,6 +90,7 @@ fn rows_for(r: &RunOut, variants: &[Variant], cfg: &EvalConfig) -> Vec<DetRow> {
                 &s.recs,
                 s.thresholds.collision,
                 cfg.run.error_below,
+                &cfg.scoring.hazard_classes().unwrap_or_default(),
             ),
         })
         .collect()
@@ -247,6 +250,8 @@ impl Report {
             }
         }
         println!();
+        print_classes(&self.groups);
+        println!();
         println!(
             "tooth-tip error (cm), kinematics vs the simulator's true tooth tip, config/sim.toml sensors:"
         );
@@ -347,6 +352,46 @@ fn line(name: &str, d: &DetRow) -> String {
     )
 }
 
+/// Per group and class: frames within the threshold of the class and what each detector said
+/// (a working surface, `*`, is reported, never scored).
+fn print_classes(groups: &[GroupRow]) {
+    println!(
+        "by class (* = working surface, not scored): frames within the collision threshold of the class"
+    );
+    println!(
+        "{:<26} {:<6} {:<12} {:<9} {:>7} {:>6} {:>6} {:>10} {:>7}",
+        "group", "det", "variant", "class", "contact", "COLL", "FAULT", "clear/warn", "min m"
+    );
+    for g in groups {
+        for d in &g.detectors {
+            for k in &d.stats.classes {
+                println!(
+                    "{:<26} {:<6} {:<12} {:<9} {:>7} {:>6} {:>6} {:>10} {:>7}",
+                    format!("[{}]", g.group),
+                    d.detector.name(),
+                    d.variant,
+                    format!("{}{}", k.class, if k.hazard { "" } else { "*" }),
+                    k.contact_frames,
+                    k.collision,
+                    k.fault,
+                    k.not_alarmed,
+                    f(k.min_truth, 1.0, 3),
+                );
+            }
+            if d.stats.false_alarms_at_work > 0 {
+                println!(
+                    "{:<26} {:<6} {:<12} false alarms at a working surface: {} of {}",
+                    format!("[{}]", g.group),
+                    d.detector.name(),
+                    d.variant,
+                    d.stats.false_alarms_at_work,
+                    d.stats.false_alarms
+                );
+            }
+        }
+    }
+}
+
 fn tip(t: &crate::metrics::TipStats) -> String {
     format!(
         "{}/{}/{}",
@@ -388,6 +433,7 @@ impl SweepPoint {
                         &s.recs,
                         s.thresholds.collision,
                         cfg.run.error_below,
+                        &cfg.scoring.hazard_classes().unwrap_or_default(),
                     ),
                 });
             }
