@@ -59,13 +59,18 @@ fn eval(dir: &Path, args: &[&str]) -> Value {
     })
 }
 
-fn run<'a>(rep: &'a Value, name: &str) -> &'a Value {
-    rep["runs"]
+/// The element of the array `v[list]` whose `key` is `value`.
+fn find<'a>(v: &'a Value, list: &str, key: &str, value: &str) -> &'a Value {
+    v[list]
         .as_array()
-        .expect("runs array")
+        .unwrap_or_else(|| panic!("no array {list} in {v}"))
         .iter()
-        .find(|r| r["name"] == name)
-        .unwrap_or_else(|| panic!("no run {name} in {rep}"))
+        .find(|r| r[key] == value)
+        .unwrap_or_else(|| panic!("no {key} = {value} in {list} of {v}"))
+}
+
+fn run<'a>(rep: &'a Value, name: &str) -> &'a Value {
+    find(rep, "runs", "name", name)
 }
 
 fn det<'a>(run: &'a Value, variant: &str, detector: &str) -> &'a Value {
@@ -280,12 +285,7 @@ q2 = 0.47
 "#;
 
 fn class<'a>(det: &'a Value, name: &str) -> &'a Value {
-    det["classes"]
-        .as_array()
-        .expect("classes array")
-        .iter()
-        .find(|c| c["class"] == name)
-        .unwrap_or_else(|| panic!("no class {name} in {det}"))
+    find(det, "classes", "class", name)
 }
 
 /// Digging into the pile with the cutting edge on the floor is loading, not a collision: by
@@ -376,14 +376,13 @@ levels = [0.0, 0.02]
     };
     assert_eq!(levels(&factors[1]), ["0.0", "0.02"]);
     let tunnel_faults = |level: usize| {
-        let d = factors[0]["levels"][level]["detectors"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|d| d["detector"] == "tunnel")
-            .expect("tunnel row")
-            .clone();
-        (n(&d, "faults"), n(&d, "frames"))
+        let d = find(
+            &factors[0]["levels"][level],
+            "detectors",
+            "detector",
+            "tunnel",
+        );
+        (n(d, "faults"), n(d, "frames"))
     };
     let (level, tipped) = (tunnel_faults(0), tunnel_faults(1));
     assert_eq!(level.0, 0, "the level LiDAR sees the bucket: {level:?}");

@@ -44,6 +44,16 @@ const COLOURS: [RGBColor; 6] = [
     RGBColor(227, 119, 194),
 ];
 
+/// The label of the category at `x` on an axis of categories 0, 1, ... (none between them).
+fn category(labels: &[String], x: f64) -> String {
+    let i = x.round();
+    if (x - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < labels.len() {
+        labels[i as usize].clone()
+    } else {
+        String::new()
+    }
+}
+
 fn e<E: std::fmt::Debug>(x: E) -> anyhow::Error {
     anyhow!("plot: {x:?}")
 }
@@ -237,14 +247,7 @@ pub fn sweep(path: &Path, s: &Sweep, cfg: &PlotConfig, _f: Font) -> Result<()> {
         chart
             .configure_mesh()
             .x_labels(n + 1)
-            .x_label_formatter(&move |x: &f64| {
-                let i = x.round();
-                if (x - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < lbl.len() {
-                    lbl[i as usize].clone()
-                } else {
-                    String::new()
-                }
-            })
+            .x_label_formatter(&move |x: &f64| category(&lbl, *x))
             .x_desc(s.param.as_str())
             .y_desc(*ydesc)
             .label_style((FAMILY, 15))
@@ -338,14 +341,7 @@ pub fn sensitivity(path: &Path, s: &Sensitivity, cfg: &PlotConfig, _f: Font) -> 
         chart
             .configure_mesh()
             .x_labels(n + 1)
-            .x_label_formatter(&move |x: &f64| {
-                let i = x.round();
-                if (x - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < labels.len() {
-                    labels[i as usize].clone()
-                } else {
-                    String::new()
-                }
-            })
+            .x_label_formatter(&move |x: &f64| category(&labels, *x))
             .label_style((FAMILY, 12))
             .draw()
             .map_err(e)?;
