@@ -13,8 +13,10 @@
 //!
 //! Several simulated LiDARs (`[[lidars]]` in `config/sim.toml`): each sensor's scans are published
 //! on its own `channel` with `frame` = its `id` and `utime` = the scan's instant plus the
-//! sensor's clock offset, each at its own rate on the shared epoch-aligned grid. Scans due at the
-//! same instant are computed together before it and published together at it.
+//! sensor's clock offset, each at its own rate on the shared epoch-aligned grid
+//! (`lhd_sim_wire::LidarStream`, which `lhd-eval`'s in-process feed streams the same way). Scans
+//! due at the same instant are computed together before it and published together at it, in
+//! sensor order.
 
 mod scans;
 mod schedule;
@@ -32,7 +34,8 @@ use lhd_app::rate::RateMeter;
 use lhd_app::shutdown::Shutdown;
 use lhd_msgs::PointCloud;
 use lhd_msgs::channels::LIDAR_POINTS;
-use lhd_sim::{Frame, Hit};
+use lhd_sim_wire::LidarStream;
+use lhd_sim_wire::messages;
 
 use crate::schedule::{ScheduleConfig, Scheduler};
 use crate::sim_setup::{LogOut, SimArgs, next_slot, sleep_until};
@@ -84,36 +87,9 @@ fn main() -> ExitCode {
     lhd_app::exit::report(PROGRAM, run(cli).map(|()| lhd_app::exit::Exit::Ok))
 }
 
-fn role(h: Hit) -> i8 {
-    match h {
-        Hit::Tunnel | Hit::Pile => PointCloud::ROLE_ENVIRONMENT,
-        Hit::Bucket => PointCloud::ROLE_BUCKET,
-        Hit::Chassis | Hit::Boom => PointCloud::ROLE_MACHINE,
-        Hit::Truck | Hit::Dust => PointCloud::ROLE_OTHER,
-    }
-}
-
+/// A recorded scan's message (its `frame` the first LiDAR's default id).
 fn cloud(points: &[[f32; 3]], utime: i64, seq: i64) -> PointCloud {
-    PointCloud {
-        utime,
-        seq,
-        frame: "lidar".into(),
-        num_points: points.len() as i32,
-        x: points.iter().map(|p| p[0]).collect(),
-        y: points.iter().map(|p| p[1]).collect(),
-        z: points.iter().map(|p| p[2]).collect(),
-        ..PointCloud::default()
-    }
-}
-
-fn frame_msg(frame: &Frame, utime: i64, seq: i64, with_roles: bool) -> PointCloud {
-    let mut m = cloud(&frame.points, utime, seq);
-    m.frame = frame.sensor.clone();
-    if with_roles {
-        m.num_roles = frame.hits.len() as i32;
-        m.role = frame.hits.iter().map(|h| role(*h)).collect();
-    }
-    m
+    messages::cloud(points, messages::LIDAR_ID, utime, seq)
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -139,7 +115,7 @@ fn run(cli: Cli) -> Result<()> {
             "LiDAR `{}`: {} rays per scan at {} Hz on {}{}",
             s.id,
             setup.sim.lidars()[s.index].num_rays(),
-            1e6 / s.period as f64,
+            1e6 / s.period_us as f64,
             s.channel,
             if s.offset_us != 0 {
                 format!(", clock {:+} µs", s.offset_us)
@@ -161,47 +137,25 @@ fn lcm_for(cli: &Cli, from_config: &str) -> Result<lcm::Lcm> {
     Ok(lcm)
 }
 
-/// One simulated LiDAR as the publisher streams it.
-#[derive(Debug, Clone)]
-struct Sensor {
-    /// Its index in the simulation.
-    index: usize,
-    id: String,
-    channel: String,
-    /// Scan period, µs.
-    period: i64,
-    /// Its clock offset, µs (added to every stamp).
-    offset_us: i64,
-}
-
-fn sensors(cli: &Cli, sim: &lhd_sim::Simulation) -> Vec<Sensor> {
-    sim.lidars()
-        .iter()
-        .enumerate()
-        .map(|(i, l)| {
-            let c = l.config();
-            Sensor {
-                index: i,
-                id: c.id.clone(),
-                channel: if i == 0 && cli.channel != LIDAR_POINTS {
-                    cli.channel.clone()
-                } else {
-                    c.channel.clone()
-                },
-                period: sim.sensor_period_us(i),
-                offset_us: (c.clock_offset_s * 1e6).round() as i64,
-            }
-        })
-        .collect()
+/// The simulated LiDARs as the publisher streams them (`--channel` moves the first).
+fn sensors(cli: &Cli, sim: &lhd_sim::Simulation) -> Vec<LidarStream> {
+    let mut s = LidarStream::all(sim);
+    if let Some(first) = s.first_mut()
+        && cli.channel != LIDAR_POINTS
+    {
+        first.channel = cli.channel.clone();
+    }
+    s
 }
 
 /// Every sensor's scan instants in `[begin, end)`, in time order (ties in sensor order).
-fn instants(sensors: &[Sensor], begin: i64, end: i64) -> Vec<(i64, usize)> {
+fn instants(sensors: &[LidarStream], begin: i64, end: i64) -> Vec<(i64, usize)> {
     let mut out = Vec::new();
     for (j, s) in sensors.iter().enumerate() {
-        let first = -((-begin).div_euclid(s.period)); // ceil(begin / period)
-        let last = (end - 1).div_euclid(s.period);
-        out.extend((first..=last).map(|k| (k * s.period, j)));
+        let p = s.period_us;
+        let first = -((-begin).div_euclid(p)); // ceil(begin / period)
+        let last = (end - 1).div_euclid(p);
+        out.extend((first..=last).map(|k| (k * p, j)));
     }
     out.sort();
     out
@@ -218,11 +172,11 @@ fn offline(cli: &Cli, setup: &sim_setup::Setup, out: &std::path::Path) -> Result
     let mut seqs = vec![0i64; sensors.len()];
     for (stamp, j) in events {
         let s = &sensors[j];
-        let frame = sim.sensor_frame_keyed(s.index, setup.timeline.scenario_time(stamp), stamp);
+        let t = setup.timeline.scenario_time(stamp);
         log.write(
             stamp,
             &s.channel,
-            &frame_msg(&frame, stamp + s.offset_us, seqs[j], cli.with_roles),
+            &s.scan(sim, t, stamp, seqs[j], cli.with_roles),
         )?;
         seqs[j] += 1;
         pb.inc(1);
@@ -393,14 +347,14 @@ fn live(cli: &Cli, setup: &sim_setup::Setup, schedule: ScheduleConfig) -> Result
     let sensors = sensors(cli, sim);
     let lcm = lcm_for(cli, &setup.publishers.lcm_url)?;
     let shutdown = Shutdown::install()?;
-    let fastest = sensors.iter().map(|s| s.period).min().unwrap_or(1);
+    let fastest = sensors.iter().map(|s| s.period_us).min().unwrap_or(1);
     let start = lhd_app::clock::now_utime();
     let stop_at = cli.sim.duration.map(|d| start + (d * 1e6) as i64);
     let scenario_end =
         (!setup.timeline.looped).then(|| setup.timeline.start_utime + setup.timeline.duration_us);
     let mut stats = Stats::new(
         setup.publishers.heartbeat_period_s,
-        sensors.iter().map(|s| 1e6 / s.period as f64).sum(),
+        sensors.iter().map(|s| 1e6 / s.period_us as f64).sum(),
         setup.publishers.behind_warning_fraction,
     );
     let mut sched = Scheduler::new(schedule, fastest);
@@ -409,7 +363,7 @@ fn live(cli: &Cli, setup: &sim_setup::Setup, schedule: ScheduleConfig) -> Result
     // it gets at least a whole period, so it is not published late.
     let mut next: Vec<i64> = sensors
         .iter()
-        .map(|s| next_slot(start + fastest.max(s.period), s.period))
+        .map(|s| next_slot(start + fastest.max(s.period_us), s.period_us))
         .collect();
     let mut seqs = vec![0i64; sensors.len()];
     loop {
@@ -417,14 +371,14 @@ fn live(cli: &Cli, setup: &sim_setup::Setup, schedule: ScheduleConfig) -> Result
         let stamp = sensors
             .iter()
             .zip(&next)
-            .map(|(s, k)| k * s.period)
+            .map(|(s, k)| k * s.period_us)
             .min()
             .unwrap_or(i64::MAX);
         if stop_at.is_some_and(|e| stamp > e) || scenario_end.is_some_and(|e| stamp > e) {
             break;
         }
         let due: Vec<usize> = (0..sensors.len())
-            .filter(|&j| next[j] * sensors[j].period == stamp)
+            .filter(|&j| next[j] * sensors[j].period_us == stamp)
             .collect();
         // Start computing `lead` before the instant (at once when that is already past).
         if !sleep_until(sched.start_of(stamp), &shutdown) {
@@ -435,10 +389,8 @@ fn live(cli: &Cli, setup: &sim_setup::Setup, schedule: ScheduleConfig) -> Result
         let t = setup.timeline.scenario_time(stamp);
         let mut ready_scans = Vec::with_capacity(due.len());
         for &j in &due {
-            let s = &sensors[j];
-            let frame = sim.sensor_frame_keyed(s.index, t, stamp);
-            let msg = frame_msg(&frame, stamp + s.offset_us, seqs[j], cli.with_roles);
-            ready_scans.push((j, encode(&msg, &mut stats, seqs[j]), frame.points.len()));
+            let msg = sensors[j].scan(sim, t, stamp, seqs[j], cli.with_roles);
+            ready_scans.push((j, encode(&msg, &mut stats, seqs[j]), msg.x.len()));
         }
         let compute = c0.elapsed();
         stats.compute_sum += compute;
@@ -471,7 +423,7 @@ fn live(cli: &Cli, setup: &sim_setup::Setup, schedule: ScheduleConfig) -> Result
         }
         let now = lhd_app::clock::now_utime();
         for &j in &due {
-            let p = sensors[j].period;
+            let p = sensors[j].period_us;
             let n = next[j] + 1;
             if now >= n * p {
                 // Too late for its next instant: skip to the first one still ahead.
@@ -656,12 +608,12 @@ fn run_scans(cli: &Cli, dir: &std::path::Path, schedule: ScheduleConfig) -> Resu
 mod tests {
     use super::*;
 
-    fn sensor(period: i64) -> Sensor {
-        Sensor {
+    fn sensor(period: i64) -> LidarStream {
+        LidarStream {
             index: 0,
             id: "s".into(),
             channel: LIDAR_POINTS.into(),
-            period,
+            period_us: period,
             offset_us: 0,
         }
     }
@@ -691,25 +643,5 @@ mod tests {
             one.iter().map(|e| e.0).collect::<Vec<_>>(),
             [1_000_000, 1_100_000, 1_200_000]
         );
-    }
-
-    #[test]
-    fn a_frame_message_names_its_sensor() {
-        let f = Frame {
-            sensor: "left".into(),
-            stamp: 1.0,
-            sensor_stamp: 1.003,
-            points: vec![[1.0, 2.0, 3.0]],
-            hits: vec![Hit::Tunnel],
-            times: vec![0.0],
-            rays: 1,
-            no_return: 0,
-        };
-        let m = frame_msg(&f, 1_003_000, 7, true);
-        assert_eq!(
-            (m.frame.as_str(), m.utime, m.seq, m.num_points),
-            ("left", 1_003_000, 7, 1)
-        );
-        assert_eq!(m.role, vec![PointCloud::ROLE_ENVIRONMENT]);
     }
 }

@@ -480,7 +480,7 @@ fn bench(c: &mut Criterion) {
 }
 
 /// One message as a detector receives it: (channel, bytes, arrival).
-type Arrival = (&'static str, Vec<u8>, i64);
+type Arrival = (String, Vec<u8>, i64);
 
 /// The messages of the first [`STREAM_SECONDS`] of the default scenario as a detector receives
 /// them, and the scans' indices in it.
@@ -512,7 +512,7 @@ fn stream() -> (Vec<Arrival>, Vec<usize>) {
         if ev.channel == "LIDAR_POINTS" {
             scans.push(msgs.len());
         }
-        msgs.push((ev.channel, ev.data, ev.arrival));
+        msgs.push((ev.channel.to_string(), ev.data, ev.arrival));
     }
     (msgs, scans)
 }

@@ -1,25 +1,28 @@
 //! The stream of messages a detector receives from the simulated publishers.
 //!
-//! Messages are stamped on the publishers' epoch-aligned grid (every `k * period` microseconds of
-//! the clock: scans at the LiDAR's rate, inclinometer samples and the LHD's pose at 50 Hz, the
-//! truck's pose and the truth at the truth rate), with the scenario time the [`Timeline`] gives
-//! the stamp, and the noise the publishers key by the stamp: a feed over a timeline starting at
-//! `U` carries the very messages `lidar-publisher --once --start-utime U` and `angle-publisher
-//! --once --start-utime U` publish. Each arrives `delay + U(0, jitter)` after its stamp unless
-//! it is lost, and the feed yields them in order of arrival; one publisher's messages arrive in
-//! the order it sent them. At one instant the angle publisher sends the LHD's pose and the
-//! truck's, then the inclinometer sample, then the truth.
+//! Messages are sent on the publishers' epoch-aligned grid (every `k * period` microseconds of
+//! the clock: each LiDAR's scans at its rate, inclinometer samples and the LHD's pose at 50 Hz,
+//! the truck's pose and the truth at the truth rate), with the scenario time the [`Timeline`]
+//! gives the instant, and the noise the publishers key by the instant: a feed over a timeline
+//! starting at `U` carries the very messages `lidar-publisher --once --start-utime U` and
+//! `angle-publisher --once --start-utime U` publish. Every simulated LiDAR is streamed as
+//! [`LidarStream`] says (its channel, its id, its rate, its clock offset in the stamp). Each
+//! message arrives `delay + U(0, jitter)` after the instant it was sent unless it is lost, and
+//! the feed yields them in order of arrival; one publisher's messages arrive in the order it sent
+//! them. At one instant the LiDAR publisher sends its scans in sensor order; the angle publisher
+//! the LHD's pose and the truck's, then the inclinometer sample, then the truth.
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
 use lcm_codec::Message;
-use lhd_msgs::channels::{LHD_ANGLES, LHD_POSE, LIDAR_POINTS, SIM_TRUTH, TRUCK_POSE};
+use lhd_msgs::channels::{LHD_ANGLES, LHD_POSE, SIM_TRUTH, TRUCK_POSE};
 use lhd_sim::{Simulation, Timeline};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::lidars::LidarStream;
 use crate::messages;
 
 /// How messages travel from the publishers to a detector (`config/eval.toml` `[transport]`),
@@ -93,8 +96,8 @@ pub enum FeedError {
 /// Which messages the feed carries.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Streams {
-    /// Scans on `LIDAR_POINTS`, those stamped in `cloud_window` (clock microseconds, inclusive)
-    /// when it is set.
+    /// Every LiDAR's scans on its channel, those of the grid instants in `cloud_window` (clock
+    /// microseconds, inclusive) when it is set.
     pub clouds: bool,
     /// Only the scans stamped in this span.
     pub cloud_window: Option<(i64, i64)>,
@@ -108,12 +111,13 @@ pub struct Streams {
 
 /// One message as it arrives.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Event {
+pub struct Event<'a> {
     /// Its channel.
-    pub channel: &'static str,
+    pub channel: &'a str,
     /// Its encoded bytes.
     pub data: Vec<u8>,
-    /// Its stamp (`utime`), clock microseconds.
+    /// Its stamp (`utime`), clock microseconds: the instant it was sent, plus the sensor's clock
+    /// offset for a LiDAR's scan.
     pub stamp: i64,
     /// When it arrives, clock microseconds.
     pub arrival: i64,
@@ -138,6 +142,22 @@ impl Slots {
     }
 }
 
+/// One LiDAR's scans in the feed.
+#[derive(Debug, Clone)]
+struct LidarSlots<'a> {
+    stream: LidarStream,
+    /// Its channel (the simulation's, for the events' lifetime).
+    channel: &'a str,
+    slots: Slots,
+}
+
+/// Which publisher sends a message: its messages arrive in the order it sent them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Publisher {
+    Lidar = 0,
+    Angle = 1,
+}
+
 /// The messages of one run, in order of arrival (an iterator of [`Event`]).
 #[derive(Debug)]
 pub struct Feed<'a> {
@@ -147,7 +167,7 @@ pub struct Feed<'a> {
     streams: Streams,
     end: i64,
     angles: Slots,
-    lidar: Slots,
+    lidars: Vec<LidarSlots<'a>>,
     truth: Slots,
     min_delay: i64,
     rng: ChaCha8Rng,
@@ -155,7 +175,7 @@ pub struct Feed<'a> {
     /// The last arrival from each publisher (0: lidar-publisher, 1: angle-publisher): one
     /// publisher's messages arrive in the order it sent them (one socket, one path).
     last_arrival: [i64; 2],
-    store: Vec<Option<Event>>,
+    store: Vec<Option<Event<'a>>>,
     free: Vec<usize>,
     order: u64,
 }
@@ -176,13 +196,25 @@ impl<'a> Feed<'a> {
     ) -> Result<Self, FeedError> {
         transport.validate()?;
         let ap = sim.inclination_period_us();
-        let lp = sim.lidar_period_us();
-        for (what, p) in [("angle", ap), ("lidar", lp), ("truth", truth_period_us)] {
+        let streams_of_lidars = LidarStream::all(sim);
+        for (what, p) in [("angle", ap), ("truth", truth_period_us)]
+            .into_iter()
+            .chain(streams_of_lidars.iter().map(|l| ("lidar", l.period_us)))
+        {
             if p < 1 {
                 return Err(FeedError::Period(what));
             }
         }
         let start = timeline.start_utime;
+        let lidars = streams_of_lidars
+            .into_iter()
+            .zip(sim.lidars())
+            .map(|(stream, l)| LidarSlots {
+                slots: Slots::new(start, stream.period_us),
+                channel: l.config().channel.as_str(),
+                stream,
+            })
+            .collect();
         let min_delay = [
             (streams.clouds, transport.lidar_delay),
             (streams.angles, transport.angle_delay),
@@ -200,7 +232,7 @@ impl<'a> Feed<'a> {
             streams,
             end: start.saturating_add(timeline.duration_us),
             angles: Slots::new(start, ap),
-            lidar: Slots::new(start, lp),
+            lidars,
             truth: Slots::new(start, truth_period_us),
             min_delay,
             rng: ChaCha8Rng::seed_from_u64(transport.seed ^ (start as u64).rotate_left(17)),
@@ -217,7 +249,9 @@ impl<'a> Feed<'a> {
     /// `--once`).
     pub fn starting_at(mut self, first: i64) -> Self {
         self.angles = Slots::new(first, self.angles.period);
-        self.lidar = Slots::new(first, self.lidar.period);
+        for l in &mut self.lidars {
+            l.slots = Slots::new(first, l.slots.period);
+        }
         self.truth = Slots::new(first, self.truth.period);
         self
     }
@@ -233,7 +267,9 @@ impl<'a> Feed<'a> {
             n = n.min(self.angles.next);
         }
         if self.streams.clouds {
-            n = n.min(self.lidar.next);
+            for l in &self.lidars {
+                n = n.min(l.slots.next);
+            }
         }
         if self.streams.poses || self.streams.truth {
             n = n.min(self.truth.next);
@@ -241,8 +277,16 @@ impl<'a> Feed<'a> {
         n
     }
 
-    fn push(&mut self, channel: &'static str, data: Vec<u8>, stamp: i64, delay: f64) {
-        let publisher = usize::from(channel != LIDAR_POINTS);
+    /// A message `publisher` sends at `sent` (clock microseconds), stamped `stamp`.
+    fn push(
+        &mut self,
+        publisher: Publisher,
+        channel: &'a str,
+        data: Vec<u8>,
+        (sent, stamp): (i64, i64),
+        delay: f64,
+    ) {
+        let publisher = publisher as usize;
         if self.transport.loss > 0.0 && self.rng.random::<f64>() < self.transport.loss {
             return;
         }
@@ -251,7 +295,7 @@ impl<'a> Feed<'a> {
         } else {
             0.0
         };
-        let arrival = stamp
+        let arrival = sent
             .saturating_add(us(delay + jitter))
             .max(self.last_arrival[publisher]);
         self.last_arrival[publisher] = arrival;
@@ -288,18 +332,31 @@ impl<'a> Feed<'a> {
         }
         let t = self.timeline.scenario_time(stamp);
         let tr = self.transport;
-        if self.streams.clouds && self.lidar.next == stamp {
+        // The scans due at this instant, in sensor order: as the LiDAR publisher sends them.
+        for j in 0..self.lidars.len() {
+            if !(self.streams.clouds && self.lidars[j].slots.next == stamp) {
+                continue;
+            }
             let in_window = self
                 .streams
                 .cloud_window
                 .is_none_or(|(a, b)| stamp >= a && stamp <= b);
+            let l = &self.lidars[j];
             if in_window {
-                let frame = self.sim.lidar_frame_keyed(t, stamp);
-                let m = messages::scan(&frame, messages::LIDAR_ID, stamp, self.lidar.seq, false);
-                self.push(LIDAR_POINTS, Self::encode(&m), stamp, tr.lidar_delay);
+                let m = l.stream.scan(self.sim, t, stamp, l.slots.seq, false);
+                let (channel, utime) = (l.channel, m.utime);
+                let data = Self::encode(&m);
+                self.push(
+                    Publisher::Lidar,
+                    channel,
+                    data,
+                    (stamp, utime),
+                    tr.lidar_delay,
+                );
             }
-            self.lidar.seq += 1;
-            self.lidar.next += self.lidar.period;
+            let s = &mut self.lidars[j].slots;
+            s.seq += 1;
+            s.next += s.period;
         }
         // The poses first (the LHD's, and the truck's when due), then the sample they place,
         // then the truth: as the angle publisher sends them.
@@ -307,18 +364,36 @@ impl<'a> Feed<'a> {
         let truth_due = (self.streams.poses || self.streams.truth) && self.truth.next == stamp;
         if angle_due && self.streams.poses {
             let m = messages::lhd_pose(self.sim, t, stamp, self.angles.seq);
-            self.push(LHD_POSE, Self::encode(&m), stamp, tr.pose_delay);
+            self.push(
+                Publisher::Angle,
+                LHD_POSE,
+                Self::encode(&m),
+                (stamp, stamp),
+                tr.pose_delay,
+            );
         }
         if truth_due && self.streams.poses {
             let m = messages::truck_pose(self.sim, t, stamp, self.truth.seq);
-            self.push(TRUCK_POSE, Self::encode(&m), stamp, tr.pose_delay);
+            self.push(
+                Publisher::Angle,
+                TRUCK_POSE,
+                Self::encode(&m),
+                (stamp, stamp),
+                tr.pose_delay,
+            );
         }
         if angle_due {
             if self.streams.angles {
                 let k = stamp / self.angles.period;
                 let s = self.sim.inclination_sample_on(&self.timeline, k);
                 let m = messages::inclination(&s, stamp, self.angles.seq);
-                self.push(LHD_ANGLES, Self::encode(&m), stamp, tr.angle_delay);
+                self.push(
+                    Publisher::Angle,
+                    LHD_ANGLES,
+                    Self::encode(&m),
+                    (stamp, stamp),
+                    tr.angle_delay,
+                );
             }
             self.angles.seq += 1;
             self.angles.next += self.angles.period;
@@ -326,7 +401,13 @@ impl<'a> Feed<'a> {
         if truth_due {
             if self.streams.truth {
                 let m = messages::truth(self.sim, t, stamp, self.truth.seq);
-                self.push(SIM_TRUTH, Self::encode(&m), stamp, tr.pose_delay);
+                self.push(
+                    Publisher::Angle,
+                    SIM_TRUTH,
+                    Self::encode(&m),
+                    (stamp, stamp),
+                    tr.pose_delay,
+                );
             }
             self.truth.seq += 1;
             self.truth.next += self.truth.period;
@@ -335,10 +416,10 @@ impl<'a> Feed<'a> {
     }
 }
 
-impl Iterator for Feed<'_> {
-    type Item = Event;
+impl<'a> Iterator for Feed<'a> {
+    type Item = Event<'a>;
 
-    fn next(&mut self) -> Option<Event> {
+    fn next(&mut self) -> Option<Event<'a>> {
         loop {
             // The earliest message held is next once nothing still to be generated can arrive
             // before it.
