@@ -1,9 +1,11 @@
 //! `tunnel-detector`: the bucket-vs-tunnel detector.
 //!
-//! Live: subscribes to `LIDAR_POINTS` (and `LHD_ANGLES` in kinematic mode) and publishes a
-//! `collision_status_t` on `TUNNEL_COLLISION` for every frame (FAULT for an undecodable or badly
-//! stamped one, and every period while a LiDAR is silent); optionally the labelled cloud on
-//! `TUNNEL_LABELS`; a heartbeat on `HEARTBEAT_TUNNEL_DETECTOR` with the input counters.
+//! Live: subscribes to `channels.points` (`LIDAR_POINTS`, or a list: one channel per LiDAR; each
+//! cloud is judged in the mount of the sensor its `frame` names) and, in kinematic mode, to
+//! `LHD_ANGLES`, and publishes a `collision_status_t` on `TUNNEL_COLLISION` for every frame (FAULT
+//! for an undecodable or badly stamped one, and every period while a LiDAR is silent); optionally
+//! the labelled cloud on `TUNNEL_LABELS`; a heartbeat on `HEARTBEAT_TUNNEL_DETECTOR` with the
+//! input counters.
 //!
 //! Offline: `--log FILE` feeds every event of an LCM log, at its receive time, through the same
 //! driver (the log's time is the clock); `--json` prints one JSON line per status; `--dump DIR`

@@ -17,12 +17,56 @@ use lhd_kinematics::MachineConfig;
 use serde::Deserialize;
 use serde::de::DeserializeOwned;
 
+/// The point-cloud channels of the tunnel detector: `points = "LIDAR_POINTS"`, or a list,
+/// `points = ["LIDAR_POINTS", "LIDAR_POINTS_LEFT"]`, one channel per LiDAR (or several LiDARs on
+/// one channel: each cloud's `frame` names its sensor).
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(try_from = "OneOrMany")]
+pub struct PointChannels(Vec<String>);
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum OneOrMany {
+    One(String),
+    Many(Vec<String>),
+}
+
+impl TryFrom<OneOrMany> for PointChannels {
+    type Error = String;
+
+    fn try_from(v: OneOrMany) -> Result<Self, String> {
+        let list = match v {
+            OneOrMany::One(c) => vec![c],
+            OneOrMany::Many(l) => l,
+        };
+        if list.is_empty() || list.iter().any(|c| c.trim().is_empty()) {
+            return Err(
+                "channels.points must be a channel name or a non-empty list of channel names"
+                    .into(),
+            );
+        }
+        for (i, c) in list.iter().enumerate() {
+            if list[..i].contains(c) {
+                return Err(format!("channels.points names `{c}` twice"));
+            }
+        }
+        Ok(PointChannels(list))
+    }
+}
+
+impl PointChannels {
+    /// The channels, in the file's order.
+    pub fn names(&self) -> &[String] {
+        &self.0
+    }
+}
+
 /// `[channels]` of the tunnel detector.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TunnelChannels {
-    /// Point clouds in.
-    pub points: String,
+    /// Point clouds in: one channel or several.
+    pub points: PointChannels,
     /// Inclinometer samples in (kinematic mode).
     pub angles: String,
     /// Statuses out.
