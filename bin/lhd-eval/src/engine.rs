@@ -28,6 +28,9 @@ pub struct Variant {
     pub truck: Option<DetectorConfig<TruckFile>>,
     /// Short description of the settings that differ (for tables).
     pub label: String,
+    /// What it was built from (to build it again over a run's own detector overrides).
+    pub detectors: Vec<Detector>,
+    pub overrides: Overrides,
 }
 
 /// `FILE:KEY=VALUE` overrides of a detector file and the machine description, as `--set`.
@@ -82,6 +85,8 @@ impl Variant {
             tunnel,
             truck,
             label: parts.join(", "),
+            detectors: detectors.to_vec(),
+            overrides: o.clone(),
         })
     }
 }

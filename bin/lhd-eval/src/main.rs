@@ -18,6 +18,7 @@
 mod config;
 mod crosscheck;
 mod delays;
+mod deploy;
 mod engine;
 mod logeval;
 mod metrics;
@@ -35,6 +36,7 @@ use std::process::ExitCode;
 use lhd_app::exit::{Exit, UsageContext};
 
 use crate::config::{Detector, EvalConfig, Overrides, Sources, Target, split_target};
+use crate::deploy::Deployments;
 use crate::engine::{RunOut, Variant, Work};
 use crate::suite::RunSpec;
 
@@ -134,6 +136,11 @@ struct OutArgs {
     #[arg(long, value_name = "N")]
     mc_runs: Option<usize>,
 
+    /// Only the run of this name (e.g. `--run two_lidars` of a suite, with the detector
+    /// overrides the suite gives it); repeatable.
+    #[arg(long = "run", value_name = "NAME")]
+    runs: Vec<String>,
+
     /// Exit with status 1 when the default configuration misses a truth alarm.
     #[arg(long)]
     fail_on_miss: bool,
@@ -226,6 +233,7 @@ fn real_main(cli: Cli) -> Result<Exit> {
         Some(Command::ToothTip(a)) => cmd_tooth(&ctx, &a),
         Some(Command::Explain(a)) => {
             let specs = suite::load_any(&a.scenario, ctx.cfg.run.seed).usage()?;
+            let deployed = deployments(&specs, std::slice::from_ref(&a.scenario))?;
             let spec = match &a.run {
                 Some(n) => specs
                     .iter()
@@ -233,7 +241,9 @@ fn real_main(cli: Cli) -> Result<Exit> {
                     .with_context(|| format!("no run {n}"))?,
                 None => specs.first().context("no run in the file")?,
             };
-            engine::explain(spec, &ctx.src, &build_variants(&ctx)?, &ctx.cfg, a.t)?;
+            let variants = build_variants(&ctx)?;
+            let variants = deploy::variants_for(&spec.name, &variants, &deployed, &ctx.src)?;
+            engine::explain(spec, &ctx.src, &variants, &ctx.cfg, a.t)?;
             Ok(Exit::Ok)
         }
         Some(Command::Crosscheck(a)) => cmd_crosscheck(&ctx, &a),
@@ -250,7 +260,27 @@ fn real_main(cli: Cli) -> Result<Exit> {
     }
 }
 
-fn load_specs(ctx: &Ctx, files: &[PathBuf], mc_runs: Option<usize>) -> Result<Vec<RunSpec>> {
+/// The detector overrides the suites among `files` give their runs (`[detectors]`); each must
+/// name one of `specs`.
+fn deployments(specs: &[RunSpec], files: &[PathBuf]) -> Result<Deployments> {
+    let mut out = Deployments::new();
+    for f in files {
+        for (run, sets) in suite::detector_sets(f).usage()? {
+            if !specs.iter().any(|s| s.name == run) {
+                return Err(lhd_app::exit::usage(format!(
+                    "{}: [detectors] {run}: no run of that name",
+                    f.display()
+                )));
+            }
+            out.insert(run, Overrides::parse(&sets).usage()?);
+        }
+    }
+    Ok(out)
+}
+
+/// The runs of `files` (default: the suite of `config/eval.toml`), the first `o.mc_runs` of each
+/// Monte Carlo set, only those named by `o.runs` when given; and their detector overrides.
+fn load_specs(ctx: &Ctx, files: &[PathBuf], o: &OutArgs) -> Result<(Vec<RunSpec>, Deployments)> {
     let files: Vec<PathBuf> = if files.is_empty() {
         vec![ctx.src.suite_path(&ctx.cfg.files)]
     } else {
@@ -260,7 +290,18 @@ fn load_specs(ctx: &Ctx, files: &[PathBuf], mc_runs: Option<usize>) -> Result<Ve
     for f in &files {
         specs.extend(suite::load_any(f, ctx.cfg.run.seed).usage()?);
     }
-    if let Some(n) = mc_runs {
+    let deployed = deployments(&specs, &files)?;
+    if !o.runs.is_empty() {
+        for n in &o.runs {
+            if !specs.iter().any(|s| &s.name == n) {
+                return Err(lhd_app::exit::usage(format!(
+                    "--run {n}: no run of that name"
+                )));
+            }
+        }
+        specs.retain(|s| o.runs.contains(&s.name));
+    }
+    if let Some(n) = o.mc_runs {
         let mut seen: std::collections::BTreeMap<String, usize> = Default::default();
         specs.retain(|s| {
             if s.group == "scenario" {
@@ -283,7 +324,7 @@ fn load_specs(ctx: &Ctx, files: &[PathBuf], mc_runs: Option<usize>) -> Result<Ve
             );
         }
     }
-    Ok(specs)
+    Ok((specs, deployed))
 }
 
 fn build_variants(ctx: &Ctx) -> Result<Vec<Variant>> {
@@ -304,11 +345,13 @@ fn build_variants(ctx: &Ctx) -> Result<Vec<Variant>> {
         .collect()
 }
 
-/// Runs every (spec, extra sim overrides) pair in parallel, with a progress bar.
+/// Runs every (spec, extra sim overrides) pair in parallel, with a progress bar; a run with
+/// detector overrides in `deployed` is judged by the variants built again over them.
 fn execute(
     ctx: &Ctx,
     jobs: &[(RunSpec, Vec<String>)],
     variants: &[Variant],
+    deployed: &Deployments,
     work: Work,
     what: &str,
 ) -> Result<Vec<RunOut>> {
@@ -326,7 +369,8 @@ fn execute(
     let out: Vec<Result<RunOut>> = jobs
         .par_iter()
         .map(|(spec, extra)| {
-            let r = engine::run(spec, &ctx.src, extra, variants, &ctx.cfg, work);
+            let r = deploy::variants_for(&spec.name, variants, deployed, &ctx.src)
+                .and_then(|vs| engine::run(spec, &ctx.src, extra, &vs, &ctx.cfg, work));
             pb.inc(1);
             if pb.is_hidden() {
                 // No terminal: a plain progress line every 5 %.
@@ -344,7 +388,7 @@ fn execute(
 }
 
 fn cmd_run(ctx: &Ctx, a: &RunArgs) -> Result<Exit> {
-    let specs = load_specs(ctx, &a.scenarios, a.out.mc_runs)?;
+    let (specs, deployed) = load_specs(ctx, &a.scenarios, &a.out)?;
     let variants = build_variants(ctx)?;
     let jobs: Vec<(RunSpec, Vec<String>)> = specs
         .into_iter()
@@ -356,7 +400,7 @@ fn cmd_run(ctx: &Ctx, a: &RunArgs) -> Result<Exit> {
         truck: true,
         tooth: true,
     };
-    let runs = execute(ctx, &jobs, &variants, work, "evaluating")?;
+    let runs = execute(ctx, &jobs, &variants, &deployed, work, "evaluating")?;
     let rep = report::Report::new(
         &ctx.cfg,
         &ctx.src,
@@ -416,7 +460,7 @@ fn resolve_param(p: &str) -> String {
 fn cmd_sweep(ctx: &Ctx, a: &SweepArgs) -> Result<Exit> {
     let param = resolve_param(&a.param);
     let (target, _) = split_target(&format!("{param}=0")).context("--param")?;
-    let specs = load_specs(ctx, &a.scenarios, a.out.mc_runs)?;
+    let (specs, deployed) = load_specs(ctx, &a.scenarios, &a.out)?;
     let base = ctx.cfg.variants.first().context("no default variant")?;
     let base_o = Overrides::parse(&base.set)?;
     let detectors: Vec<Detector> = match target {
@@ -447,6 +491,7 @@ fn cmd_sweep(ctx: &Ctx, a: &SweepArgs) -> Result<Exit> {
                 ctx,
                 &jobs,
                 std::slice::from_ref(&v),
+                &deployed,
                 work_all(),
                 &format!("{param}={val}"),
             )?;
@@ -467,7 +512,14 @@ fn cmd_sweep(ctx: &Ctx, a: &SweepArgs) -> Result<Exit> {
             .iter()
             .map(|s| (s.clone(), a.out.sim_set.clone()))
             .collect();
-        let runs = execute(ctx, &jobs, &variants, work_all(), &format!("sweep {param}"))?;
+        let runs = execute(
+            ctx,
+            &jobs,
+            &variants,
+            &deployed,
+            work_all(),
+            &format!("sweep {param}"),
+        )?;
         for (i, val) in a.values.iter().enumerate() {
             points.push(report::SweepPoint::new(val, &runs, i, &ctx.cfg));
         }
@@ -501,7 +553,11 @@ fn work_all() -> Work {
 }
 
 fn cmd_tooth(ctx: &Ctx, a: &ToothArgs) -> Result<Exit> {
-    let mut specs = load_specs(ctx, &a.scenarios, Some(0))?;
+    let only_named = OutArgs {
+        mc_runs: Some(0),
+        ..a.out.clone()
+    };
+    let (mut specs, deployed) = load_specs(ctx, &a.scenarios, &only_named)?;
     if a.scenarios.is_empty() {
         specs.retain(|s| s.group == "scenario");
     }
@@ -547,7 +603,7 @@ fn cmd_tooth(ctx: &Ctx, a: &ToothArgs) -> Result<Exit> {
             truck: false,
             tooth: true,
         };
-        let runs = execute(ctx, &jobs, std::slice::from_ref(&v), work, p)?;
+        let runs = execute(ctx, &jobs, std::slice::from_ref(&v), &deployed, work, p)?;
         rows.push(report::ToothProfile::new(p, set, &runs));
     }
     let out = serde_json::json!({ "tool": "lhd-eval tooth-tip", "profiles": rows,
