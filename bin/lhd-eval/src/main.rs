@@ -448,7 +448,12 @@ fn cmd_sensitivity(ctx: &Ctx, a: &RunArgs) -> Result<Exit> {
     } else {
         a.scenarios.clone()
     };
-    let mut specs = load_specs(ctx, &files, None)?;
+    // --mc-runs counts the draws of every level here, not of every group.
+    let all = OutArgs {
+        mc_runs: None,
+        ..a.out.clone()
+    };
+    let (mut specs, deployed) = load_specs(ctx, &files, &all)?;
     if let Some(n) = a.out.mc_runs {
         // The first N draws of every level.
         let mut seen: std::collections::BTreeMap<(String, String), usize> = Default::default();
@@ -478,6 +483,7 @@ fn cmd_sensitivity(ctx: &Ctx, a: &RunArgs) -> Result<Exit> {
         ctx,
         &jobs,
         std::slice::from_ref(&v),
+        &deployed,
         work_all(),
         "sensitivity",
     )?;
