@@ -116,31 +116,8 @@ pub fn cast_ray_mesh_triangle(
             },
             |prim, best| {
                 let t = idx[prim as usize];
-                let (a, b, c) = (
-                    verts[t[0] as usize],
-                    verts[t[1] as usize],
-                    verts[t[2] as usize],
-                );
-                let e1 = b - a;
-                let e2 = c - a;
-                let p = dir.cross(&e2);
-                let det = e1.dot(&p);
-                if det.abs() < 1e-300 {
-                    return None;
-                }
-                let inv_det = 1.0 / det;
-                let s = origin - a;
-                let u = s.dot(&p) * inv_det;
-                if !(0.0..=1.0).contains(&u) {
-                    return None;
-                }
-                let q = s.cross(&e1);
-                let v = dir.dot(&q) * inv_det;
-                if v < 0.0 || u + v > 1.0 {
-                    return None;
-                }
-                let toi = e2.dot(&q) * inv_det;
-                (toi >= 0.0 && toi < best).then_some(toi)
+                let [a, b, c] = t.map(|k| verts[k as usize]);
+                ray_triangle(origin, dir, &a, &b, &c).filter(|&toi| toi < best)
             },
         )
         .map(|(prim, toi)| (toi, prim))
@@ -148,6 +125,7 @@ pub fn cast_ray_mesh_triangle(
 
 /// Two-sided Moller-Trumbore: the range of the ray `origin + t dir` to the triangle, if it meets
 /// it at `t >= 0`.
+#[inline]
 fn ray_triangle(
     origin: &Point3<f64>,
     dir: &Vector3<f64>,

@@ -33,6 +33,42 @@ impl MeshBuilder {
         );
     }
 
+    /// Closes a slab whose `2 (n + 1) (m + 1)` vertices from `base` on are two layers of an
+    /// `(n + 1) x (m + 1)` grid, `base + layer (n + 1)(m + 1) + i (m + 1) + j`, layer 0 the top
+    /// and 1 the bottom: the triangles of the top (normals up), the bottom (normals down) and the
+    /// sides along the grid's boundary, counter-clockwise seen from above.
+    pub fn close_slab(&mut self, base: u32, n: usize, m: usize) {
+        let idx = |i: usize, j: usize, layer: usize| {
+            base + (layer * (n + 1) * (m + 1) + i * (m + 1) + j) as u32
+        };
+        for i in 0..n {
+            for j in 0..m {
+                self.indices
+                    .push([idx(i, j, 0), idx(i + 1, j, 0), idx(i + 1, j + 1, 0)]);
+                self.indices
+                    .push([idx(i, j, 0), idx(i + 1, j + 1, 0), idx(i, j + 1, 0)]);
+                self.indices
+                    .push([idx(i, j, 1), idx(i + 1, j + 1, 1), idx(i + 1, j, 1)]);
+                self.indices
+                    .push([idx(i, j, 1), idx(i, j + 1, 1), idx(i + 1, j + 1, 1)]);
+            }
+        }
+        let boundary: Vec<(usize, usize)> = (0..n)
+            .map(|i| (i, 0))
+            .chain((0..m).map(|j| (n, j)))
+            .chain((1..=n).rev().map(|i| (i, m)))
+            .chain((1..=m).rev().map(|j| (0, j)))
+            .collect();
+        for k in 0..boundary.len() {
+            let (i0, j0) = boundary[k];
+            let (i1, j1) = boundary[(k + 1) % boundary.len()];
+            self.indices
+                .push([idx(i0, j0, 1), idx(i1, j1, 1), idx(i1, j1, 0)]);
+            self.indices
+                .push([idx(i0, j0, 1), idx(i1, j1, 0), idx(i0, j0, 0)]);
+        }
+    }
+
     /// Builds the parry triangle mesh (with its BVH); `oriented` computes pseudo-normals so point
     /// queries can tell inside from outside.
     pub fn build(self, what: &str, oriented: bool) -> Result<TriMesh, SimError> {

@@ -173,8 +173,6 @@ fn build_payload(
     }
     let (n, m) = (24usize, 12usize);
     let mut mb = MeshBuilder::default();
-    let idx =
-        |i: usize, j: usize, layer: usize| (layer * (n + 1) * (m + 1) + i * (m + 1) + j) as u32;
     for layer in 0..2 {
         for i in 0..=n {
             for j in 0..=m {
@@ -193,31 +191,7 @@ fn build_payload(
             }
         }
     }
-    for i in 0..n {
-        for j in 0..m {
-            mb.indices
-                .push([idx(i, j, 0), idx(i + 1, j, 0), idx(i + 1, j + 1, 0)]);
-            mb.indices
-                .push([idx(i, j, 0), idx(i + 1, j + 1, 0), idx(i, j + 1, 0)]);
-            mb.indices
-                .push([idx(i, j, 1), idx(i + 1, j + 1, 1), idx(i + 1, j, 1)]);
-            mb.indices
-                .push([idx(i, j, 1), idx(i, j + 1, 1), idx(i + 1, j + 1, 1)]);
-        }
-    }
-    let mut boundary = Vec::new();
-    boundary.extend((0..n).map(|i| (i, 0)));
-    boundary.extend((0..m).map(|j| (n, j)));
-    boundary.extend((1..=n).rev().map(|i| (i, m)));
-    boundary.extend((1..=m).rev().map(|j| (0, j)));
-    for k in 0..boundary.len() {
-        let (i0, j0) = boundary[k];
-        let (i1, j1) = boundary[(k + 1) % boundary.len()];
-        mb.indices
-            .push([idx(i0, j0, 1), idx(i1, j1, 1), idx(i1, j1, 0)]);
-        mb.indices
-            .push([idx(i0, j0, 1), idx(i1, j1, 0), idx(i0, j0, 0)]);
-    }
+    mb.close_slab(0, n, m);
     Ok(mb)
 }
 

@@ -628,7 +628,10 @@ impl Grid {
         (s.az_c + phi - self.az0) / self.az_step - 0.5
     }
 
-    /// Which planes of the sector's view a vertex (in the sector frame) is outside.
+    /// Which planes of the sector's view a vertex (in the sector frame) is outside: all of a
+    /// triangle's corners outside one plane through the origin means no ray of the sector
+    /// reaches it (the tolerance only keeps rounding on the safe side).
+    #[inline]
     fn code(&self, s: &Sector, p: &Point3<f64>) -> u8 {
         if p.x < DELTA {
             return BEHIND;
@@ -653,29 +656,14 @@ impl Grid {
 
     /// A vertex (in the sector frame) against the sector's view.
     fn seen(&self, s: &Sector, p: &Point3<f64>) -> Seen {
-        if p.x < DELTA {
+        let code = self.code(s, p);
+        if code == BEHIND {
             return Seen {
-                code: BEHIND,
+                code,
                 ..Seen::default()
             };
         }
-        // Outside a plane through the origin: all of the triangle's corners there means no ray
-        // of the sector reaches it (the tolerance only keeps rounding on the safe side).
-        const TOL: f64 = 1e-12;
-        let ((u0, u1), (w0, w1)) = (s.u_range, s.w_range);
-        let mut code = 0;
-        if u0 * p.x - p.y > TOL {
-            code |= LEFT;
-        }
-        if p.y - u1 * p.x > TOL {
-            code |= RIGHT;
-        }
-        if w0 * p.x - p.z > TOL {
-            code |= BELOW;
-        }
-        if p.z - w1 * p.x > TOL {
-            code |= ABOVE;
-        }
+        let (u0, u1) = s.u_range;
         let (u, w) = (p.y / p.x, p.z / p.x);
         // Beyond a side plane the column is that side's (the same clamp, without its arc
         // tangent: most vertices of a narrow time slice are there).

@@ -32,9 +32,6 @@ pub(crate) fn append_pile(
     let ny = ((2.0 * p.half_width / spacing).ceil() as usize).max(4);
     let bottom = -0.1;
     let base = mb.vertices.len() as u32;
-    let idx = |i: usize, j: usize, layer: usize| {
-        base + (layer * (nx + 1) * (ny + 1) + i * (ny + 1) + j) as u32
-    };
     for layer in 0..2 {
         for i in 0..=nx {
             for j in 0..=ny {
@@ -57,41 +54,7 @@ pub(crate) fn append_pile(
             }
         }
     }
-    for i in 0..nx {
-        for j in 0..ny {
-            // Top (normals up) and bottom (normals down).
-            mb.indices
-                .push([idx(i, j, 0), idx(i + 1, j, 0), idx(i + 1, j + 1, 0)]);
-            mb.indices
-                .push([idx(i, j, 0), idx(i + 1, j + 1, 0), idx(i, j + 1, 0)]);
-            mb.indices
-                .push([idx(i, j, 1), idx(i + 1, j + 1, 1), idx(i + 1, j, 1)]);
-            mb.indices
-                .push([idx(i, j, 1), idx(i, j + 1, 1), idx(i + 1, j + 1, 1)]);
-        }
-    }
-    // Sides: walk the boundary counter-clockwise seen from above.
-    let mut boundary = Vec::new();
-    for i in 0..nx {
-        boundary.push((i, 0));
-    }
-    for j in 0..ny {
-        boundary.push((nx, j));
-    }
-    for i in (1..=nx).rev() {
-        boundary.push((i, ny));
-    }
-    for j in (1..=ny).rev() {
-        boundary.push((0, j));
-    }
-    for k in 0..boundary.len() {
-        let (i0, j0) = boundary[k];
-        let (i1, j1) = boundary[(k + 1) % boundary.len()];
-        mb.indices
-            .push([idx(i0, j0, 1), idx(i1, j1, 1), idx(i1, j1, 0)]);
-        mb.indices
-            .push([idx(i0, j0, 1), idx(i1, j1, 0), idx(i0, j0, 0)]);
-    }
+    mb.close_slab(base, nx, ny);
 }
 
 /// Seed of pile number `i` (0 = `scene.pile`, then `scene.piles` in order).
