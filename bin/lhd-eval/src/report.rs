@@ -80,20 +80,27 @@ COLLISION in it, scenario seconds";
 fn rows_for(r: &RunOut, variants: &[Variant], cfg: &EvalConfig) -> Vec<DetRow> {
     r.series
         .iter()
-        .map(|s| DetRow {
-            variant: variants[s.variant].name.clone(),
+        .map(|s| DetRow::of(&variants[s.variant].name, &r.name, s, cfg))
+        .collect()
+}
+
+impl DetRow {
+    /// The score of series `s` of run `run`, as variant `variant`.
+    fn of(variant: &str, run: &str, s: &crate::engine::Series, cfg: &EvalConfig) -> DetRow {
+        DetRow {
+            variant: variant.to_string(),
             detector: s.detector,
             collision_threshold: s.thresholds.collision,
             warning_distance: s.thresholds.warning,
             stats: score(
-                &r.name,
+                run,
                 &s.recs,
                 s.thresholds.collision,
                 cfg.run.error_below,
                 &cfg.scoring.hazard_classes().unwrap_or_default(),
             ),
-        })
-        .collect()
+        }
+    }
 }
 
 fn merge_rows(rows: &[&DetRow]) -> Vec<DetRow> {
@@ -423,19 +430,7 @@ impl SweepPoint {
         let mut rows = Vec::new();
         for r in runs {
             for s in r.series.iter().filter(|s| s.variant == variant) {
-                rows.push(DetRow {
-                    variant: value.to_string(),
-                    detector: s.detector,
-                    collision_threshold: s.thresholds.collision,
-                    warning_distance: s.thresholds.warning,
-                    stats: score(
-                        &r.name,
-                        &s.recs,
-                        s.thresholds.collision,
-                        cfg.run.error_below,
-                        &cfg.scoring.hazard_classes().unwrap_or_default(),
-                    ),
-                });
+                rows.push(DetRow::of(value, &r.name, s, cfg));
             }
         }
         let refs: Vec<&DetRow> = rows.iter().collect();

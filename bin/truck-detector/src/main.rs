@@ -12,11 +12,9 @@
 
 mod convert;
 
-use std::cell::RefCell;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::rc::Rc;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
@@ -109,8 +107,6 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 /// What the LCM handler hands to the main loop: (channel, payload, receive time).
-type Inbox = Rc<RefCell<Vec<(String, Vec<u8>, i64)>>>;
-
 fn live(
     cfg: &DetectorConfig<TruckFile>,
     mut driver: TruckDriver,
@@ -132,17 +128,7 @@ fn live(
         lcm.url(),
         file.channels.status
     );
-    let inbox: Inbox = Rc::default();
-    let mut subs = Vec::new();
-    for channel in driver.inputs() {
-        let ib = inbox.clone();
-        subs.push(
-            lcm.subscribe(&lhd_app::bus::channel_regex(&channel), move |m| {
-                ib.borrow_mut()
-                    .push((m.channel.to_owned(), m.data.to_vec(), m.recv_utime));
-            })?,
-        );
-    }
+    let (inbox, subs) = lhd_app::bus::subscribe_inbox(&lcm, &driver.inputs())?;
     let mut hb = Heartbeat::new(
         PROGRAM,
         Duration::from_secs_f64(file.program.heartbeat_period),

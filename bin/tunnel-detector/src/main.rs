@@ -21,10 +21,8 @@
 
 mod output;
 
-use std::cell::RefCell;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::rc::Rc;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
@@ -177,8 +175,6 @@ fn offline(mut driver: TunnelDriver, out: &mut Output, path: &std::path::Path) -
 }
 
 /// What the LCM handler hands to the main loop: (channel, payload, receive time).
-type Inbox = Rc<RefCell<Vec<(String, Vec<u8>, i64)>>>;
-
 fn live(
     cfg: &DetectorConfig<TunnelFile>,
     cli: &Cli,
@@ -202,17 +198,7 @@ fn live(
         file.channels.status,
         lcm.url()
     );
-    let inbox: Inbox = Rc::default();
-    let mut subs = Vec::new();
-    for channel in driver.inputs() {
-        let ib = inbox.clone();
-        subs.push(
-            lcm.subscribe(&lhd_app::bus::channel_regex(&channel), move |m| {
-                ib.borrow_mut()
-                    .push((m.channel.to_owned(), m.data.to_vec(), m.recv_utime));
-            })?,
-        );
-    }
+    let (inbox, subs) = lhd_app::bus::subscribe_inbox(&lcm, &driver.inputs())?;
     let mut heartbeat = Heartbeat::new(
         PROGRAM,
         Duration::from_secs_f64(file.program.heartbeat_period),

@@ -1,7 +1,35 @@
-//! Small facts about the LCM bus every program needs: URLs that can carry point clouds, and
-//! channel names as the anchored regular expressions LCM subscribes with.
+//! Small facts about the LCM bus every program needs: URLs that can carry point clouds, channel
+//! names as the anchored regular expressions LCM subscribes with, and an inbox of the messages
+//! of several channels.
+
+use std::cell::RefCell;
+use std::rc::Rc;
 
 use anyhow::{Context, Result};
+
+/// Messages received and not yet handled: (channel, bytes, receive time in microseconds).
+pub type Inbox = Rc<RefCell<Vec<(String, Vec<u8>, i64)>>>;
+
+/// Subscribes to every channel of `channels` (exact names), each message queued in the
+/// returned inbox as it arrives; the subscriptions end when dropped.
+pub fn subscribe_inbox(
+    lcm: &lcm::Lcm,
+    channels: &[String],
+) -> Result<(Inbox, Vec<lcm::Subscription>)> {
+    let inbox: Inbox = Rc::default();
+    let mut subs = Vec::with_capacity(channels.len());
+    for channel in channels {
+        let ib = inbox.clone();
+        subs.push(
+            lcm.subscribe(&channel_regex(channel), move |m| {
+                ib.borrow_mut()
+                    .push((m.channel.to_owned(), m.data.to_vec(), m.recv_utime));
+            })
+            .with_context(|| format!("cannot subscribe to {channel}"))?,
+        );
+    }
+    Ok((inbox, subs))
+}
 
 /// The URL to use, with a large receive buffer unless the URL sets one (point clouds are
 /// dropped silently with the kernel's default buffer). `None` is LCM's default URL.
