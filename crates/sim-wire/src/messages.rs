@@ -29,12 +29,15 @@ fn parts(p: &Isometry3<f64>) -> ([f64; 3], [f64; 4]) {
     )
 }
 
-/// `truck_pose_t` at scenario time `t`: the truck in the world frame (it does not move with
-/// the LHD), stamped `utime`.
+/// `truck_pose_t` published at scenario time `t` (clock time `utime`): what the truck's pose
+/// source says then (`[truck_pose_source]`: the truck `delay_s` earlier, with its bias and
+/// noise, stamped when it was measured or when published), in the world frame (it does not move
+/// with the LHD). An exact source gives the true pose, stamped `utime`.
 pub fn truck_pose(sim: &Simulation, t: f64, utime: i64, seq: i64) -> TruckPose {
-    let (position, orientation) = parts(&sim.truck_in_world(t));
+    let est = sim.truck_pose_estimate(t);
+    let (position, orientation) = parts(&est.in_world);
     TruckPose {
-        utime,
+        utime: utime + ((est.stamp - t) * 1e6).round() as i64,
         seq,
         frame: TruckPose::FRAME_WORLD,
         position,
