@@ -44,7 +44,7 @@
 //! ```text
 //! cargo build --release -p lidar-publisher -p angle-publisher -p tunnel-detector
 //! cargo bench -p tunnel-detector --bench latency -- [--seconds 30] [--mode kinematic|paper] [--warmup 3]
-//!     [--lidar-set publishers.lidar_schedule=ahead] [--pause-threshold-ms 5]
+//!     [--scenario FILE] [--lidar-set publishers.lidar_schedule=ahead] [--pause-threshold-ms 5]
 //!     [--monitor-policy fifo|other] [--detector-policy other|fifo]
 //! ```
 
@@ -68,6 +68,8 @@ options:
   --seconds S       measuring time after the warm-up (default 30)
   --warmup S        frames of the first S seconds are not counted (default 3)
   --mode M          kinematic (default; starts angle-publisher too) or paper
+  --scenario FILE   scenario of both publishers (default: their configuration's), e.g.
+                    config/scenarios/realistic/blocky_walls.toml
   --lidar-set K=V   passed to lidar-publisher as `--set K=V` (repeatable), e.g.
                     publishers.lidar_schedule=ahead
   --pause-threshold-ms T
@@ -90,10 +92,25 @@ struct Args {
     seconds: f64,
     warmup: f64,
     mode: String,
+    scenario: Option<String>,
     lidar_set: Vec<String>,
     pause_threshold: Duration,
     monitor_fifo: bool,
     detector_fifo: bool,
+}
+
+/// A scenario file as given, or relative to the workspace root (`cargo bench` runs this bench
+/// in its package's folder), made absolute for the publishers.
+fn scenario_path(p: &str) -> Result<String, String> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    [PathBuf::from(p), root.join(p)]
+        .into_iter()
+        .find(|c| c.is_file())
+        .and_then(|c| c.canonicalize().ok())
+        .map(|c| c.display().to_string())
+        .ok_or(format!(
+            "--scenario {p}: no such file, here or in the workspace root"
+        ))
 }
 
 fn parse_args() -> Result<Args, String> {
@@ -101,6 +118,7 @@ fn parse_args() -> Result<Args, String> {
         seconds: 30.0,
         warmup: 3.0,
         mode: "kinematic".into(),
+        scenario: None,
         lidar_set: Vec::new(),
         pause_threshold: Duration::from_millis(5),
         monitor_fifo: true,
@@ -114,6 +132,7 @@ fn parse_args() -> Result<Args, String> {
             "--seconds" => a.seconds = num(&value("--seconds")?)?,
             "--warmup" => a.warmup = num(&value("--warmup")?)?,
             "--mode" => a.mode = value("--mode")?,
+            "--scenario" => a.scenario = Some(scenario_path(&value("--scenario")?)?),
             "--lidar-set" => a.lidar_set.push(value("--lidar-set")?),
             "--pause-threshold-ms" => {
                 a.pause_threshold =
@@ -614,10 +633,16 @@ fn run(args: &Args) -> Result<(), String> {
         lcm.handle_timeout(Duration::from_millis(50))
             .map_err(|e| e.to_string())?;
     }
+    let scenario: Vec<&str> = match &args.scenario {
+        Some(f) => vec!["--scenario", f],
+        None => Vec::new(),
+    };
     if args.mode == "kinematic" {
-        procs.spawn("angle-publisher", &["--lcm-url", &url], &dir, false)?;
+        let angle_args = [&["--lcm-url", url.as_str()][..], &scenario].concat();
+        procs.spawn("angle-publisher", &angle_args, &dir, false)?;
     }
     let mut lidar_args = vec!["--lcm-url".to_string(), url.clone()];
+    lidar_args.extend(scenario.iter().map(|s| s.to_string()));
     for kv in &args.lidar_set {
         lidar_args.push("--set".into());
         lidar_args.push(kv.clone());

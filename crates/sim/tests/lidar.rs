@@ -157,6 +157,52 @@ fn casters_agree(mut c: SimConfig, scenario: &str, times: &[f64]) {
     assert!(hits > 1000, "{hits}");
 }
 
+/// A scan of a moving machine fired over 0.1 s in 10 time slices: the footprint caster (each
+/// slice's narrow sector fed the triangles its mesh's BVH keeps in view) and one BVH walk per
+/// ray, each ray from its own slice's pose, give the same points.
+#[test]
+fn sliced_scans_of_a_moving_machine_match_per_ray_bvh_walks() {
+    let mut c = config();
+    clean(&mut c);
+    c.lidar.scan_time_s = 0.1;
+    c.lidar.motion_slices = 10;
+    // Blocky rock (many small faces near every slice's edges), the machine driving at 2 m/s
+    // with boom and bucket moving.
+    let b = c.scene.blocky.as_mut().expect("[scene.blocky] in sim.toml");
+    b.step_height = 0.15;
+    let file: ScenarioFile = toml::from_str(
+        "name = \"drive\"\n[[keyframes]]\nt = 0.0\nx = 0.0\nq1 = -0.2\nq2 = 0.3\n[[keyframes]]\nt = 4.0\nx = 8.0\nq1 = 0.3\nq2 = -0.1\n",
+    )
+    .unwrap();
+    c.lidar.caster = Caster::Grid;
+    let grid = sim(c.clone(), file.clone(), 1);
+    c.lidar.caster = Caster::Bvh;
+    let bvh = sim(c, file, 1);
+    for t in [0.5, 2.2] {
+        let (a, b) = (grid.lidar_frame(t), bvh.lidar_frame(t));
+        assert_eq!(a.points.len(), b.points.len(), "t={t}");
+        assert!(a.points.len() > 50_000, "t={t}: {}", a.points.len());
+        let mut buckets = 0;
+        for (k, (p, q)) in a.points.iter().zip(&b.points).enumerate() {
+            for i in 0..3 {
+                assert!(
+                    (p[i] - q[i]).abs() < 1e-5,
+                    "t={t} point {k}: {p:?} vs {q:?}"
+                );
+            }
+            assert_eq!(a.hits[k], b.hits[k], "t={t} point {k}");
+            buckets += usize::from(a.hits[k] == Hit::Bucket);
+        }
+        assert!(buckets > 100, "t={t}: {buckets} bucket points");
+        // The rays fire over the whole scan (the other tests show what that does to points).
+        let (t0, t1) = a
+            .times
+            .iter()
+            .fold((f32::MAX, f32::MIN), |(lo, hi), &x| (lo.min(x), hi.max(x)));
+        assert!(t0 < 0.01 && t1 > 0.09, "t={t}: firing times {t0}..{t1}");
+    }
+}
+
 #[test]
 fn the_footprint_caster_matches_per_ray_bvh_walks_on_multibeam_patterns() {
     let mut c = config();

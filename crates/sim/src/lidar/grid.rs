@@ -27,9 +27,15 @@
 //! elevations (found by bisection instead of by division) and each row's rays may be turned by
 //! its own azimuth offset (a shift of the row's column coordinates, applied per row). And scans
 //! whose rays fire over time: the columns are split into time slices, each slice a sector cast
-//! from the sensor and bodies posed at its own instant ([`View`] per slice).
+//! from the sensor and bodies posed at its own instant ([`View`] per slice). A slice is narrow
+//! (12 degrees for 10 slices of 120) and sees a tenth of each mesh, so instead of projecting
+//! every vertex it walks the mesh's BVH (parry's, in the mesh frame) to the triangles whose
+//! boxes are not wholly outside one of its view planes or beyond the range, and projects those
+//! alone, in index order: the same records as the full projection, in the same order.
 
 use nalgebra::{Isometry3, Point3, Vector3};
+use parry3d_f64::partitioning::TraversalAction;
+use parry3d_f64::shape::TriMesh;
 use rayon::prelude::*;
 
 use super::{Hit, Target};
@@ -248,7 +254,7 @@ const ABOVE: u8 = 16;
 /// `j`'s columns are those whose coordinate `i + shift[j]` lies in `[c0, c1]`).
 #[derive(Clone, Copy, Debug)]
 struct Record {
-    /// Index into the projected meshes.
+    /// Index into the (target, sector) pairs.
     mesh: u32,
     tri: u32,
     i0: u32,
@@ -259,17 +265,22 @@ struct Record {
     c1: f64,
 }
 
-/// One target's vertices in one sector's frame.
-struct Projected<'a> {
-    indices: &'a [[u32; 3]],
-    /// Vertices in `S`.
-    verts: Vec<Point3<f64>>,
+/// One (target, sector) pair whose triangles have records: what a hit on them reports.
+struct Projected {
     hit: Hit,
     /// The sector's columns.
     cols: (usize, usize),
     /// The target's index in the views.
     target: u32,
 }
+
+/// A triangle's corners in its sector's frame (the one its record's rays are tested in).
+type Corners = [Point3<f64>; 3];
+
+/// Margin of the BVH's node culling beyond the vertex tests' own tolerance, m: a node is dropped
+/// only when every point of its box is farther than this outside a plane of the view, so no
+/// triangle the per-vertex tests would keep is ever dropped by rounding.
+const NODE_MARGIN: f64 = 1e-9;
 
 impl Grid {
     /// The grid of a layout, with its rays' directions in `L` (row-major: row `j`'s column `i` is
@@ -377,113 +388,57 @@ impl Grid {
     ) {
         let world_to_l: Vec<Isometry3<f64>> =
             views.iter().map(|v| v.lidar_in_world.inverse()).collect();
+        let world_to_l = &world_to_l;
         let n_targets = views.first().map_or(0, |v| v.targets.len());
-        let mut projected = Vec::new();
-        // Candidate rays of every triangle, in (target, sector, triangle) order.
-        let mut records: Vec<Record> = Vec::new();
-        for ti in 0..n_targets {
-            for s in &self.sectors {
-                let v = s.slice.min(views.len() - 1);
-                let t = &views[v].targets[ti];
-                let to_l = world_to_l[v] * t.pose;
-                let to_s = Isometry3::from_parts(
-                    (s.to_sector * to_l.translation.vector).into(),
-                    s.to_sector * to_l.rotation,
-                );
-                let m = projected.len() as u32;
-                let indices = t.mesh.indices();
-                let record = |n: u32, tri: &[Point3<f64>; 3], v: [&Seen; 3]| {
-                    self.footprint(s, tri, v, max_range)
-                        .map(|(i0, i1, j0, j1, c0, c1)| Record {
-                            mesh: m,
-                            tri: n,
-                            i0,
-                            i1,
-                            j0,
-                            j1,
-                            c0,
-                            c1,
-                        })
-                };
-                let (verts, chunks): (Vec<Point3<f64>>, Vec<Vec<Record>>) = if self.sliced {
-                    // Many narrow sectors, most of every mesh outside each: the rotation as a
-                    // matrix (half the flops of the quaternion's), only the side codes for every
-                    // vertex, the projection of the corners of the triangles kept.
-                    let r = to_s.rotation.to_rotation_matrix();
-                    let tr = to_s.translation.vector;
-                    let (verts, codes): (Vec<Point3<f64>>, Vec<u8>) = t
-                        .mesh
-                        .vertices()
-                        .par_iter()
-                        .with_min_len(4096)
-                        .map(|v| {
-                            let p = Point3::from(r * v.coords + tr);
-                            (p, self.code(s, &p))
-                        })
-                        .unzip();
-                    let chunks = indices
-                        .par_chunks(4096)
-                        .enumerate()
-                        .map(|(c, tris)| {
-                            let mut out = Vec::new();
-                            for (n, t) in tris.iter().enumerate() {
-                                let k = t.map(|k| k as usize);
-                                if codes[k[0]] & codes[k[1]] & codes[k[2]] != 0 {
-                                    continue;
-                                }
-                                let tri = k.map(|k| verts[k]);
-                                let seen = tri.map(|p| self.seen(s, &p));
-                                let n = (c * 4096 + n) as u32;
-                                if let Some(rec) = record(n, &tri, [&seen[0], &seen[1], &seen[2]]) {
-                                    out.push(rec);
-                                }
-                            }
-                            out
-                        })
-                        .collect();
-                    (verts, chunks)
-                } else {
-                    let (verts, seen): (Vec<Point3<f64>>, Vec<Seen>) = t
-                        .mesh
-                        .vertices()
-                        .par_iter()
-                        .with_min_len(4096)
-                        .map(|v| {
-                            let p = to_s * v;
-                            (p, self.seen(s, &p))
-                        })
-                        .unzip();
-                    let chunks = indices
-                        .par_chunks(4096)
-                        .enumerate()
-                        .map(|(c, tris)| {
-                            let mut out = Vec::new();
-                            for (n, t) in tris.iter().enumerate() {
-                                let n = (c * 4096 + n) as u32;
-                                let v = t.map(|k| &seen[k as usize]);
-                                if v[0].code & v[1].code & v[2].code != 0 {
-                                    // All three corners outside one plane of the view.
-                                    continue;
-                                }
-                                let tri = t.map(|k| verts[k as usize]);
-                                if let Some(rec) = record(n, &tri, v) {
-                                    out.push(rec);
-                                }
-                            }
-                            out
-                        })
-                        .collect();
-                    (verts, chunks)
-                };
-                records.extend(chunks.into_iter().flatten());
-                projected.push(Projected {
-                    indices,
-                    verts,
-                    hit: t.hit,
-                    cols: s.cols,
-                    target: ti as u32,
-                });
-            }
+        // Every (target, sector) pair, in (target, sector) order: its target's mesh in the
+        // sector's frame, the view of its time slice.
+        let jobs: Vec<(usize, &Sector, Isometry3<f64>)> = (0..n_targets)
+            .flat_map(|ti| {
+                self.sectors.iter().map(move |s| {
+                    let v = s.slice.min(views.len() - 1);
+                    let to_l = world_to_l[v] * views[v].targets[ti].pose;
+                    let to_s = Isometry3::from_parts(
+                        (s.to_sector * to_l.translation.vector).into(),
+                        s.to_sector * to_l.rotation,
+                    );
+                    (ti, s, to_s)
+                })
+            })
+            .collect();
+        let target = |ti: usize, s: &Sector| &views[s.slice.min(views.len() - 1)].targets[ti];
+        // Candidate rays of every triangle with the triangle's corners, per pair.
+        let per_job: Vec<Vec<(Vec<Record>, Vec<Corners>)>> = if self.sliced {
+            // Many narrow sectors, most of every mesh outside each: the pairs side by side, each
+            // walking its mesh's BVH to the triangles the sector's view can hold.
+            jobs.par_iter()
+                .enumerate()
+                .map(|(m, (ti, s, to_s))| {
+                    vec![self.sliced_records(s, target(*ti, s).mesh, to_s, m as u32, max_range)]
+                })
+                .collect()
+        } else {
+            jobs.iter()
+                .enumerate()
+                .map(|(m, (ti, s, to_s))| {
+                    self.whole_records(s, target(*ti, s).mesh, to_s, m as u32, max_range)
+                })
+                .collect()
+        };
+        let projected: Vec<Projected> = jobs
+            .iter()
+            .map(|(ti, s, _)| Projected {
+                hit: target(*ti, s).hit,
+                cols: s.cols,
+                target: *ti as u32,
+            })
+            .collect();
+        let per_job: Vec<(Vec<Record>, Vec<Corners>)> = per_job.into_iter().flatten().collect();
+        let total = per_job.iter().map(|p| p.0.len()).sum();
+        let mut records: Vec<Record> = Vec::with_capacity(total);
+        let mut corners: Vec<Corners> = Vec::with_capacity(total);
+        for (r, c) in per_job {
+            records.extend(r);
+            corners.extend(c);
         }
         let n_bands = self.n_el.div_ceil(BAND_ROWS);
         let mut bins: Vec<Vec<u32>> = vec![Vec::new(); n_bands];
@@ -494,15 +449,23 @@ impl Grid {
             }
         }
         let band_len = BAND_ROWS * self.n_az;
-        let band = |b: usize,
-                    best: &mut [f64],
-                    label: &mut [Option<Hit>],
-                    hits: Option<&mut [RayHit]>| {
-            match hits {
-                Some(h) => self.band::<true>(b, &bins[b], &records, &projected, best, label, h),
-                None => self.band::<false>(b, &bins[b], &records, &projected, best, label, &mut []),
-            }
-        };
+        let band =
+            |b: usize, best: &mut [f64], label: &mut [Option<Hit>], hits: Option<&mut [RayHit]>| {
+                match hits {
+                    Some(h) => self
+                        .band::<true>(b, &bins[b], &records, &corners, &projected, best, label, h),
+                    None => self.band::<false>(
+                        b,
+                        &bins[b],
+                        &records,
+                        &corners,
+                        &projected,
+                        best,
+                        label,
+                        &mut [],
+                    ),
+                }
+            };
         match hits {
             Some(hits) => best
                 .par_chunks_mut(band_len)
@@ -518,6 +481,136 @@ impl Grid {
         }
     }
 
+    /// Records of one target's triangles in one sector of an unsliced grid (a wide sector that
+    /// sees much of every mesh): every vertex projected once, each triangle from its corners'.
+    fn whole_records(
+        &self,
+        s: &Sector,
+        mesh: &TriMesh,
+        to_s: &Isometry3<f64>,
+        m: u32,
+        max_range: f64,
+    ) -> Vec<(Vec<Record>, Vec<Corners>)> {
+        let (verts, seen): (Vec<Point3<f64>>, Vec<Seen>) = mesh
+            .vertices()
+            .par_iter()
+            .with_min_len(4096)
+            .map(|v| {
+                let p = to_s * v;
+                (p, self.seen(s, &p))
+            })
+            .unzip();
+        mesh.indices()
+            .par_chunks(4096)
+            .enumerate()
+            .map(|(c, tris)| {
+                let (mut recs, mut corners) = (Vec::new(), Vec::new());
+                for (n, t) in tris.iter().enumerate() {
+                    let v = t.map(|k| &seen[k as usize]);
+                    if v[0].code & v[1].code & v[2].code != 0 {
+                        // All three corners outside one plane of the view.
+                        continue;
+                    }
+                    let tri = t.map(|k| verts[k as usize]);
+                    let n = (c * 4096 + n) as u32;
+                    if let Some(rec) = self.record(s, m, n, &tri, v, max_range) {
+                        recs.push(rec);
+                        corners.push(tri);
+                    }
+                }
+                (recs, corners)
+            })
+            .collect()
+    }
+
+    /// Records of one target's triangles in one narrow sector (a time slice): the mesh's BVH
+    /// walked to the triangles whose boxes the sector's view and range can reach, those in index
+    /// order (the order [`whole_records`](Self::whole_records) gives, so ties break alike),
+    /// each projected from its own corners.
+    fn sliced_records(
+        &self,
+        s: &Sector,
+        mesh: &TriMesh,
+        to_s: &Isometry3<f64>,
+        m: u32,
+        max_range: f64,
+    ) -> (Vec<Record>, Vec<Corners>) {
+        let r = to_s.rotation.to_rotation_matrix();
+        let tr = to_s.translation.vector;
+        // The view's five planes as `n . p > bound` outside (in `S`), with `n` in the mesh frame
+        // and the translation's share of `n . p` (see `code`).
+        const TOL: f64 = 1e-12;
+        let ((u0, u1), (w0, w1)) = (s.u_range, s.w_range);
+        let planes = [
+            (Vector3::new(-1.0, 0.0, 0.0), -DELTA),
+            (Vector3::new(u0, -1.0, 0.0), TOL),
+            (Vector3::new(-u1, 1.0, 0.0), TOL),
+            (Vector3::new(w0, 0.0, -1.0), TOL),
+            (Vector3::new(-w1, 0.0, 1.0), TOL),
+        ]
+        .map(|(n, bound)| {
+            let nm = r.inverse() * n;
+            (nm, nm.abs(), bound + NODE_MARGIN - n.dot(&tr))
+        });
+        let reach = max_range + NODE_MARGIN;
+        let mut visible: Vec<u32> = Vec::new();
+        mesh.bvh().traverse(|node| {
+            let (lo, hi) = (node.mins(), node.maxs());
+            let c = nalgebra::center(&lo, &hi).coords;
+            let h = (hi - lo) * 0.5;
+            let outside = planes
+                .iter()
+                .any(|(n, n_abs, bound)| n.dot(&c) - n_abs.dot(&h) > *bound);
+            if outside || (r * c + tr).norm() - h.norm() > reach {
+                return TraversalAction::Prune;
+            }
+            if let Some(t) = node.leaf_data() {
+                visible.push(t);
+            }
+            TraversalAction::Continue
+        });
+        visible.sort_unstable();
+        let (vertices, indices) = (mesh.vertices(), mesh.indices());
+        let (mut recs, mut corners) = (Vec::new(), Vec::new());
+        for n in visible {
+            let tri =
+                indices[n as usize].map(|k| Point3::from(r * vertices[k as usize].coords + tr));
+            let seen = tri.map(|p| self.seen(s, &p));
+            if seen[0].code & seen[1].code & seen[2].code != 0 {
+                continue;
+            }
+            if let Some(rec) = self.record(s, m, n, &tri, [&seen[0], &seen[1], &seen[2]], max_range)
+            {
+                recs.push(rec);
+                corners.push(tri);
+            }
+        }
+        (recs, corners)
+    }
+
+    /// A triangle's record (its candidate rays), or `None` when no ray of the sector can meet it.
+    fn record(
+        &self,
+        s: &Sector,
+        m: u32,
+        tri_index: u32,
+        tri: &Corners,
+        seen: [&Seen; 3],
+        max_range: f64,
+    ) -> Option<Record> {
+        self.footprint(s, tri, seen, max_range)
+            .map(|(i0, i1, j0, j1, c0, c1)| Record {
+                mesh: m,
+                tri: tri_index,
+                i0,
+                i1,
+                j0,
+                j1,
+                c0,
+                c1,
+            })
+    }
+
     /// The rays of band `b` against its triangles, in order.
     #[allow(clippy::too_many_arguments)]
     fn band<const HITS: bool>(
@@ -525,7 +618,8 @@ impl Grid {
         b: usize,
         bin: &[u32],
         records: &[Record],
-        projected: &[Projected<'_>],
+        corners: &[Corners],
+        projected: &[Projected],
         best: &mut [f64],
         label: &mut [Option<Hit>],
         hits: &mut [RayHit],
@@ -538,10 +632,9 @@ impl Grid {
             let rec = records[r as usize];
             let p = &projected[rec.mesh as usize];
             let p_hit = p.hit;
-            let t = p.indices[rec.tri as usize];
-            let a = p.verts[t[0] as usize];
-            let e1 = p.verts[t[1] as usize] - a;
-            let e2 = p.verts[t[2] as usize] - a;
+            let [a, b, c] = corners[r as usize];
+            let e1 = b - a;
+            let e2 = c - a;
             // Moller-Trumbore with the origin at the optical centre: s = -a.
             let s = -a.coords;
             let q = s.cross(&e1);
