@@ -418,8 +418,7 @@ fn cmd_run(ctx: &Ctx, a: &RunArgs) -> Result<Exit> {
     );
     emit(&a.out, &rep.to_json()?, || rep.print_table())?;
     if let Some(dir) = &a.out.plots {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        let font = plot::load_font(&ctx.cfg.plots.font)?;
+        let font = plot::prepare(dir, &ctx.cfg.plots)?;
         for r in runs.iter().filter(|r| r.group == "scenario") {
             let p = dir.join(format!("clearance_{}.png", r.name.replace('/', "_")));
             plot::clearance_over_time(&p, r, &variants, &ctx.cfg.plots, font)?;
@@ -498,8 +497,7 @@ fn cmd_sensitivity(ctx: &Ctx, a: &RunArgs) -> Result<Exit> {
     .usage()?;
     emit(&a.out, &serde_json::to_value(&rep)?, || rep.print_table())?;
     if let Some(dir) = &a.out.plots {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        let font = plot::load_font(&ctx.cfg.plots.font)?;
+        let font = plot::prepare(dir, &ctx.cfg.plots)?;
         let p = dir.join("sensitivity.png");
         plot::sensitivity(&p, &rep, &ctx.cfg.plots, font)?;
         eprintln!("wrote {}", p.display());
@@ -616,8 +614,7 @@ fn cmd_sweep(ctx: &Ctx, a: &SweepArgs) -> Result<Exit> {
         sweep.print_table()
     })?;
     if let Some(dir) = &a.out.plots {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        let font = plot::load_font(&ctx.cfg.plots.font)?;
+        let font = plot::prepare(dir, &ctx.cfg.plots)?;
         let name = param.replace([':', '.'], "_");
         let p = dir.join(format!("sweep_{name}.png"));
         plot::sweep(&p, &sweep, &ctx.cfg.plots, font)?;

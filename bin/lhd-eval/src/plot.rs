@@ -35,6 +35,13 @@ pub fn load_font(path: &Path) -> Result<Font> {
     r.clone().map(|_| Font).map_err(|e| anyhow!(e))
 }
 
+/// Creates the plots' folder and loads the configured font: what every plotting command does
+/// first.
+pub fn prepare(dir: &Path, cfg: &PlotConfig) -> Result<Font> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    load_font(&cfg.font)
+}
+
 const COLOURS: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
