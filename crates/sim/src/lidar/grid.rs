@@ -277,6 +277,10 @@ struct Projected {
 /// A triangle's corners in its sector's frame (the one its record's rays are tested in).
 type Corners = [Point3<f64>; 3];
 
+/// A vertex is outside a side plane of the view only beyond this, m (rounding stays on the safe
+/// side); the BVH's node culling adds [`NODE_MARGIN`] to it.
+const SIDE_TOL: f64 = 1e-12;
+
 /// Margin of the BVH's node culling beyond the vertex tests' own tolerance, m: a node is dropped
 /// only when every point of its box is farther than this outside a plane of the view, so no
 /// triangle the per-vertex tests would keep is ever dropped by rounding.
@@ -392,42 +396,42 @@ impl Grid {
         let n_targets = views.first().map_or(0, |v| v.targets.len());
         // Every (target, sector) pair, in (target, sector) order: its target's mesh in the
         // sector's frame, the view of its time slice.
-        let jobs: Vec<(usize, &Sector, Isometry3<f64>)> = (0..n_targets)
+        let jobs: Vec<(usize, &Sector, &Target<'_>, Isometry3<f64>)> = (0..n_targets)
             .flat_map(|ti| {
                 self.sectors.iter().map(move |s| {
                     let v = s.slice.min(views.len() - 1);
-                    let to_l = world_to_l[v] * views[v].targets[ti].pose;
+                    let t = &views[v].targets[ti];
+                    let to_l = world_to_l[v] * t.pose;
                     let to_s = Isometry3::from_parts(
                         (s.to_sector * to_l.translation.vector).into(),
                         s.to_sector * to_l.rotation,
                     );
-                    (ti, s, to_s)
+                    (ti, s, t, to_s)
                 })
             })
             .collect();
-        let target = |ti: usize, s: &Sector| &views[s.slice.min(views.len() - 1)].targets[ti];
         // Candidate rays of every triangle with the triangle's corners, per pair.
         let per_job: Vec<Vec<(Vec<Record>, Vec<Corners>)>> = if self.sliced {
             // Many narrow sectors, most of every mesh outside each: the pairs side by side, each
             // walking its mesh's BVH to the triangles the sector's view can hold.
             jobs.par_iter()
                 .enumerate()
-                .map(|(m, (ti, s, to_s))| {
-                    vec![self.sliced_records(s, target(*ti, s).mesh, to_s, m as u32, max_range)]
+                .map(|(m, (_, s, t, to_s))| {
+                    vec![self.sliced_records(s, t.mesh, to_s, m as u32, max_range)]
                 })
                 .collect()
         } else {
             jobs.iter()
                 .enumerate()
-                .map(|(m, (ti, s, to_s))| {
-                    self.whole_records(s, target(*ti, s).mesh, to_s, m as u32, max_range)
+                .map(|(m, (_, s, t, to_s))| {
+                    self.whole_records(s, t.mesh, to_s, m as u32, max_range)
                 })
                 .collect()
         };
         let projected: Vec<Projected> = jobs
             .iter()
-            .map(|(ti, s, _)| Projected {
-                hit: target(*ti, s).hit,
+            .map(|(ti, s, t, _)| Projected {
+                hit: t.hit,
                 cols: s.cols,
                 target: *ti as u32,
             })
@@ -539,14 +543,13 @@ impl Grid {
         let tr = to_s.translation.vector;
         // The view's five planes as `n . p > bound` outside (in `S`), with `n` in the mesh frame
         // and the translation's share of `n . p` (see `code`).
-        const TOL: f64 = 1e-12;
         let ((u0, u1), (w0, w1)) = (s.u_range, s.w_range);
         let planes = [
             (Vector3::new(-1.0, 0.0, 0.0), -DELTA),
-            (Vector3::new(u0, -1.0, 0.0), TOL),
-            (Vector3::new(-u1, 1.0, 0.0), TOL),
-            (Vector3::new(w0, 0.0, -1.0), TOL),
-            (Vector3::new(-w1, 0.0, 1.0), TOL),
+            (Vector3::new(u0, -1.0, 0.0), SIDE_TOL),
+            (Vector3::new(-u1, 1.0, 0.0), SIDE_TOL),
+            (Vector3::new(w0, 0.0, -1.0), SIDE_TOL),
+            (Vector3::new(-w1, 0.0, 1.0), SIDE_TOL),
         ]
         .map(|(n, bound)| {
             let nm = r.inverse() * n;
@@ -729,19 +732,18 @@ impl Grid {
         if p.x < DELTA {
             return BEHIND;
         }
-        const TOL: f64 = 1e-12;
         let ((u0, u1), (w0, w1)) = (s.u_range, s.w_range);
         let mut code = 0;
-        if u0 * p.x - p.y > TOL {
+        if u0 * p.x - p.y > SIDE_TOL {
             code |= LEFT;
         }
-        if p.y - u1 * p.x > TOL {
+        if p.y - u1 * p.x > SIDE_TOL {
             code |= RIGHT;
         }
-        if w0 * p.x - p.z > TOL {
+        if w0 * p.x - p.z > SIDE_TOL {
             code |= BELOW;
         }
-        if p.z - w1 * p.x > TOL {
+        if p.z - w1 * p.x > SIDE_TOL {
             code |= ABOVE;
         }
         code
